@@ -1,0 +1,1 @@
+"""biofilm_jax: a differentiable JAX simulator of verticalizing bacterial biofilms."""

@@ -1,0 +1,137 @@
+"""The total energy E({r_i, n_i}) of S16, and forces and torques by ``jax.grad``.
+
+    E = Σ_i (E_el,i + E_ad,i) + Σ_{pairs} E_cell-cell,ij                (S16)
+    E_cell-cell,ij = E0 R^{1/2} δ_ij^{5/2},  δ_ij = 2R − d_ij,  δ_ij > 0  (S6)
+
+with d_ij the distance between the two centre-line segments (`geometry`)
+and E_el, E_ad the cell–surface terms S8–S11 (`surface`).
+
+Pair counting.  S16 prints Σ_{i≠j}; S17 takes the force on cell i from the
+energy E_i of cell i, which contains each contact of i once.  The force
+−∂E_i/∂q_i equals −∂E/∂q_i only if E counts each unordered pair once, so
+that is what E does here (and what the Hertz law E0 R^{1/2} δ^{5/2} for a
+single contact means).  Summing over ordered pairs would double every
+cell–cell force.
+
+Degenerate contacts.  When two centre lines intersect (d = 0: e.g. two
+horizontal cells at the same height, crossing) the distance has no
+gradient direction.  For |Δ| below √ε·R the separation vector is shifted by
+√ε·R along the common normal n_i × n_j (antisymmetric in i ↔ j, so Newton's
+third law holds), or, for collinear segments, along r_i − r_j; for exactly
+identical segments no direction exists and that pair's force is zero (by
+symmetry), but finite.  Away from d ≈ 0 nothing is changed.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from .geometry import segment_distance_vector
+from .surface import surface_energy
+
+__all__ = [
+    "pair_overlap",
+    "pair_energy",
+    "all_pairs",
+    "pair_energies",
+    "total_energy",
+    "generalized_forces",
+    "torques",
+]
+
+
+def _safe_norm(v):
+    s = jnp.sum(v * v, axis=-1)
+    ok = s > 0
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, s, 1.0)), 0.0)
+
+
+def _unit_or_zero(v):
+    nv = _safe_norm(v)
+    return v / jnp.where(nv > 0, nv, 1.0)[..., None]
+
+
+def pair_overlap(r_i, n_i, l_i, r_j, n_j, l_j, R):
+    """Overlap δ_ij = 2R − d_ij of two cells (μm); negative when apart (S6).
+
+    Shapes: r, n (3,), l scalar (vmap for batches).
+    """
+    delta_vec = segment_distance_vector(r_i, n_i, l_i, r_j, n_j, l_j)
+    tiny = jnp.sqrt(jnp.finfo(delta_vec.dtype).eps) * R
+    dist2 = delta_vec @ delta_vec
+    degenerate = dist2 < tiny * tiny
+    normal = jnp.cross(n_i, n_j)
+    has_normal = normal @ normal > tiny * tiny
+    fallback = jnp.where(has_normal, _unit_or_zero(normal), _unit_or_zero(r_i - r_j))
+    fallback = jax.lax.stop_gradient(fallback)
+    delta_vec = jnp.where(degenerate, delta_vec + tiny * fallback, delta_vec)
+    return 2.0 * R - _safe_norm(delta_vec)
+
+
+def pair_energy(r_i, n_i, l_i, r_j, n_j, l_j, params):
+    """Hertz contact energy E0 R^{1/2} δ^{5/2} of one pair (S6), pN·μm."""
+    delta = pair_overlap(r_i, n_i, l_i, r_j, n_j, l_j, params.R)
+    d = jnp.where(delta > 0, delta, 0.0)
+    return params.E0 * jnp.sqrt(params.R) * d * d * jnp.sqrt(d)
+
+
+def all_pairs(n_cells: int):
+    """Index pairs i < j of all cells, shape (2, n(n−1)/2) (for small systems)."""
+    i, j = jnp.triu_indices(n_cells, k=1)
+    return jnp.stack([i, j])
+
+
+def pair_energies(r, n, l, alive, params, pairs):
+    """Energies of the listed pairs (S6), shape (M,); masked pairs give 0.
+
+    Args:
+      r, n: (N, 3); l: (N,); alive: (N,) bool.
+      pairs: (2, M) int, each unordered pair once; an index ≥ N (jax-md's
+        padding) or a dead cell masks the pair.
+    """
+    N = r.shape[0]
+    i, j = pairs[0], pairs[1]
+    valid = (i < N) & (j < N) & (i != j)
+    ic = jnp.minimum(i, N - 1)
+    jc = jnp.minimum(j, N - 1)
+    valid = valid & alive[ic] & alive[jc]
+    e = jax.vmap(pair_energy, in_axes=(0, 0, 0, 0, 0, 0, None))(
+        r[ic], n[ic], l[ic], r[jc], n[jc], l[jc], params
+    )
+    return jnp.where(valid, e, 0.0)
+
+
+def total_energy(r, n, l, alive, params, pairs=None):
+    """Total energy of S16 (pN·μm): surface terms of live cells + pair contacts.
+
+    Args:
+      r: (N, 3) centres (μm); n: (N, 3) unit orientations;
+      l: (N,) cylinder lengths (μm); alive: (N,) bool mask;
+      params: `Params`;
+      pairs: optional (2, M) int array of unordered pairs (neighbour list);
+        default: all i < j (O(N²), for small systems and tests).
+
+    Returns:
+      scalar energy, pN·μm.
+    """
+    if pairs is None:
+        pairs = all_pairs(r.shape[0])
+    e_surface = jnp.where(alive, surface_energy(r, n, l, params), 0.0)
+    return jnp.sum(e_surface) + jnp.sum(pair_energies(r, n, l, alive, params, pairs))
+
+
+def generalized_forces(r, n, l, alive, params, pairs=None):
+    """F = −∂E/∂r (pN) and G = −∂E/∂n (pN·μm), each (N, 3), by ``jax.grad``.
+
+    G is the unconstrained gradient with respect to the 3-vector n; its
+    component along n is taken up by the Lagrange multiplier of S17 (see
+    `mobility.velocities`); the physical torque is n × G (`torques`).
+    """
+    gr, gn = jax.grad(total_energy, argnums=(0, 1))(r, n, l, alive, params, pairs)
+    return -gr, -gn
+
+
+def torques(n, G):
+    """Torque about each cell centre, τ = n × G (pN·μm), shape (N, 3)."""
+    return jnp.cross(n, G)

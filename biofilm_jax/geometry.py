@@ -1,0 +1,96 @@
+"""Closest points between two cell centre-line segments (seed, text before S6).
+
+A cell's centre line is the segment r + s n, s ∈ [−ℓ/2, ℓ/2].  We write
+s = σ ℓ/2 with σ ∈ [−1, 1], so that the box constraint on σ depends on
+nothing: the minimal distance d(r_i, n_i, ℓ_i, r_j, n_j, ℓ_j) is then a
+min over a fixed set, and by the envelope theorem its gradient with respect
+to *every* argument (ℓ included) is the partial gradient at the optimum
+(σ*, τ*) held fixed.  `closest_parameters` therefore returns σ*, τ* under
+``stop_gradient``: identical gradients, and no differentiation through the
+clamping logic (faster, and no spurious NaN from it).
+
+Parallel and anti-parallel segments: the minimum is attained on a whole
+stretch; following the seed, the contact acts along the line joining the
+centres of the overlapping stretches, i.e. σ* is the midpoint of the
+overlap of segment j's projection onto segment i.  Zero-length segments
+(points) and identical segments are handled without division by zero.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+__all__ = ["closest_parameters", "segment_distance_vector", "parallel_tolerance"]
+
+
+def parallel_tolerance(dtype) -> float:
+    """sin² of the angle below which two segments are treated as parallel.
+
+    The generic closest-point formula divides by det = |a|²|b|² sin²(angle),
+    whose rounding error is ~ε |a|²|b|²; below ~100 ε the generic result is
+    noise, so the parallel rule (midpoint of the overlap) takes over.
+    """
+    return float(100.0 * jnp.finfo(dtype).eps)
+
+
+def _safe_div(num, den):
+    ok = den > 0
+    return jnp.where(ok, num / jnp.where(ok, den, 1.0), 0.0)
+
+
+def closest_parameters(r_i, n_i, l_i, r_j, n_j, l_j):
+    """Parameters σ*, τ* ∈ [−1, 1] of the closest points of two segments.
+
+    The closest points are r_i + σ* (ℓ_i/2) n_i and r_j + τ* (ℓ_j/2) n_j.
+
+    Args:
+      r_i, r_j: centres, shape (3,), μm.
+      n_i, n_j: orientations, shape (3,) (unit vectors).
+      l_i, l_j: cylinder lengths, scalars, μm (may be 0).
+
+    Returns:
+      (σ*, τ*), scalars, without gradient (see module docstring).
+    """
+    a = 0.5 * l_i * n_i
+    b = 0.5 * l_j * n_j
+    d0 = r_i - r_j
+    A = a @ a
+    B = a @ b
+    C = b @ b
+    D = a @ d0
+    F = b @ d0
+    det = A * C - B * B
+    tol = parallel_tolerance(d0.dtype)
+    generic = det > tol * A * C
+
+    # Generic case: stationary point of |d0 + σa − τb|² (lines), then clamp.
+    sigma_line = _safe_div(B * F - C * D, jnp.where(generic, det, 0.0))
+    # Parallel case: projection of segment j onto i's axis spans
+    # σ ∈ [(−D − |B|)/A, (−D + |B|)/A]; take the midpoint of its overlap
+    # with [−1, 1] (clamped, so disjoint segments give the nearest end).
+    lo = jnp.maximum(-1.0, _safe_div(-D - jnp.abs(B), A))
+    hi = jnp.minimum(1.0, _safe_div(-D + jnp.abs(B), A))
+    sigma_par = 0.5 * (lo + hi)
+    sigma = jnp.clip(jnp.where(generic, sigma_line, sigma_par), -1.0, 1.0)
+    sigma = jnp.where(A > 0, sigma, 0.0)
+    # Best τ for this σ, clamped; then best σ for that τ, clamped
+    # (the standard two-pass segment–segment algorithm).
+    tau = jnp.clip(_safe_div(B * sigma + F, C), -1.0, 1.0)
+    sigma = jnp.where(A > 0, jnp.clip(_safe_div(B * tau - D, A), -1.0, 1.0), 0.0)
+    return jax.lax.stop_gradient(sigma), jax.lax.stop_gradient(tau)
+
+
+def segment_distance_vector(r_i, n_i, l_i, r_j, n_j, l_j):
+    """Vector from the closest point on segment j to that on segment i (μm).
+
+    Its norm is the centre-line distance d_ij of S6 (overlap δ_ij = 2R − d_ij).
+    Differentiable in all arguments; the closest-point parameters carry no
+    gradient (envelope theorem, module docstring).
+
+    Shapes: r, n (3,), l scalar; returns (3,).
+    """
+    sigma, tau = closest_parameters(r_i, n_i, l_i, r_j, n_j, l_j)
+    p = r_i + (0.5 * l_i * sigma) * n_i
+    q = r_j + (0.5 * l_j * tau) * n_j
+    return p - q

@@ -1,0 +1,38 @@
+"""Test configuration: x64 available, and every physics test run in both dtypes.
+
+x64 is enabled so that float64 arrays exist; float32 tests build float32
+arrays and parameters explicitly (and assert the dtype is kept), so they
+exercise honest single-precision arithmetic.
+"""
+
+import jax
+import numpy as np
+import pytest
+
+jax.config.update("jax_enable_x64", True)
+
+import jax.numpy as jnp  # noqa: E402
+
+from biofilm_jax.params import default_params  # noqa: E402
+
+
+@pytest.fixture(params=["float32", "float64"])
+def dtype(request):
+    return jnp.dtype(request.param)
+
+
+@pytest.fixture
+def params64():
+    return default_params("full3d", dtype=jnp.float64)
+
+
+def rtol_for(dtype, loose=False):
+    """Relative tolerance for comparisons with an exact value in this dtype."""
+    if jnp.dtype(dtype) == jnp.float64:
+        return 1e-6 if loose else 1e-10
+    return 1e-2 if loose else 2e-4
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(20180702)
