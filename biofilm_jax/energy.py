@@ -95,13 +95,21 @@ def pair_energies(r, n, l, alive, params, pairs):
     valid = (i < N) & (j < N) & (i != j)
     ic = jnp.minimum(i, N - 1)
     jc = jnp.minimum(j, N - 1)
-    valid = valid & alive[ic] & alive[jc]
+    # A cell whose state went NaN/Inf must not contaminate its neighbours (so the
+    # run's error names the right cell): drop its pairs and feed safe values.
+    finite = jnp.all(jnp.isfinite(r), -1) & jnp.all(jnp.isfinite(n), -1) & jnp.isfinite(l)
+    ok = alive & finite
+    valid = valid & ok[ic] & ok[jc]
+    r = jnp.where(finite[:, None], r, 0.0)
+    n = jnp.where(finite[:, None], n, 1.0)
+    l = jnp.where(finite, l, 0.0)
     e = jax.vmap(pair_energy, in_axes=(0, 0, 0, 0, 0, 0, None))(
         r[ic], n[ic], l[ic], r[jc], n[jc], l[jc], params
     )
     return jnp.where(valid, e, 0.0)
 
 
+@jax.jit
 def total_energy(r, n, l, alive, params, pairs=None):
     """Total energy of S16 (pN·μm): surface terms of live cells + pair contacts.
 
@@ -121,6 +129,7 @@ def total_energy(r, n, l, alive, params, pairs=None):
     return jnp.sum(e_surface) + jnp.sum(pair_energies(r, n, l, alive, params, pairs))
 
 
+@jax.jit
 def generalized_forces(r, n, l, alive, params, pairs=None):
     """F = −∂E/∂r (pN) and G = −∂E/∂n (pN·μm), each (N, 3), by ``jax.grad``.
 

@@ -26,6 +26,7 @@ class NonFiniteStateError(FloatingPointError):
     """A NaN or Inf appeared in the state; the message names time, cell and quantity."""
 
 
+@jax.jit
 def rates(r, n, l, alive, params, pairs=None, F_ext=None, G_ext=None):
     """Overdamped velocities of S17 for the total energy S16.
 
@@ -69,6 +70,22 @@ def _relax_chunk(r, n, l, alive, params, dt, n_steps, pairs, F_ext, G_ext):
     return r, n
 
 
+def _first_nonfinite(fields):
+    """(name, component, cells) of the first field with NaN/Inf, or None."""
+    for name, arr in fields.items():
+        a = np.asarray(arr)
+        bad = ~np.isfinite(a)
+        if bad.any():
+            per_cell = bad.reshape(a.shape[0], -1)
+            cells = np.flatnonzero(per_cell.any(axis=1))
+            comp = ""
+            if a.ndim == 2:
+                c = int(np.argwhere(per_cell[cells[0]])[0, 0])
+                comp = "[" + "xyz"[c] + "]" if a.shape[1] == 3 else f"[{c}]"
+            return name, comp, cells, a[cells[0]].reshape(-1)[per_cell[cells[0]]][0]
+    return None
+
+
 def check_finite(t, **fields):
     """Raise `NonFiniteStateError` if any array has a NaN/Inf (host side).
 
@@ -76,19 +93,19 @@ def check_finite(t, **fields):
       t: simulated time (s) of the state, for the message.
       fields: name → array with cells on axis 0 (e.g. r=..., n=...).
     """
-    for name, arr in fields.items():
-        a = np.asarray(arr)
-        bad = ~np.isfinite(a)
-        if bad.any():
-            idx = np.argwhere(bad)[0]
-            cell = int(idx[0])
-            comp = ""
-            if a.ndim == 2:
-                comp = "[" + "xyz"[int(idx[1])] + "]" if a.shape[1] == 3 else f"[{int(idx[1])}]"
-            raise NonFiniteStateError(
-                f"non-finite {name}{comp} = {a[tuple(idx)]} of cell {cell} at t = {t:.6g} s: "
-                "the step is probably too large for the stiffest mode, or cells overlap too much"
-            )
+    found = _first_nonfinite(fields)
+    if found is None:
+        return
+    name, comp, cells, value = found
+    more = f" (and {len(cells) - 1} more: {', '.join(map(str, cells[1:6]))}{'…' if len(cells) > 6 else ''})"
+    raise NonFiniteStateError(
+        f"non-finite {name}{comp} = {value} of cell {int(cells[0])}"
+        f"{more if len(cells) > 1 else ''} at t = {t:.6g} s: the step is probably too large "
+        "for the stiffest mode, or cells overlap too much"
+    )
+
+
+_euler_step_jit = jax.jit(euler_step)
 
 
 def relax(r, n, l, alive, params, t_end, dt, pairs=None, F_ext=None, G_ext=None,
@@ -113,7 +130,13 @@ def relax(r, n, l, alive, params, t_end, dt, pairs=None, F_ext=None, G_ext=None,
     check_finite(0.0, r=r, n=n)
     while done < n_total:
         k = min(chunk_steps, n_total - done)
-        r, n = _relax_chunk(r, n, l, alive, params, dt, k, pairs, F_ext, G_ext)
+        r1, n1 = _relax_chunk(r, n, l, alive, params, dt, k, pairs, F_ext, G_ext)
+        if _first_nonfinite({"r": r1, "n": n1}) is not None:
+            # replay the chunk step by step to report the first bad step exactly
+            for i in range(k):
+                r, n = _euler_step_jit(r, n, l, alive, params, dt, pairs, F_ext, G_ext)
+                check_finite((done + i + 1) * float(dt), r=r, n=n)
+        r, n = r1, n1
         done += k
         t = done * float(dt)
         check_finite(t, r=r, n=n)

@@ -1,0 +1,102 @@
+"""Configs: defaults, units, conversions, and one-line errors naming key, value and range."""
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from biofilm_jax.cli import main
+from biofilm_jax.config import ConfigError, load_config, parse_config, validate_params
+from biofilm_jax.params import default_params, delta0_from_sigma0, sigma0_from_delta0
+
+
+def test_defaults_are_the_seeds():
+    d = load_config(None).params.to_dict()
+    E0 = 450 / (2 - 2 * 0.49**2)  # Y/(2 − 2ν²)
+    assert d["E0"] == pytest.approx(E0, rel=1e-14) and d["E_surface"] == d["E0"]
+    assert d["R"] == 0.8 and d["l0"] == 1.0 and d["l_div"] == pytest.approx(3.6)
+    assert d["delta0"] == pytest.approx(0.04 * 0.8, rel=1e-12)
+    # S13 inverted by hand: Σ0 = 4 E0 δ0^{3/2} R^{-1/2}
+    assert d["Sigma0"] == pytest.approx(4 * E0 * 0.032**1.5 / math.sqrt(0.8), rel=1e-12)
+    # S5 inverted by hand: α = ln((10R + 6ℓ0)/(4R + 3ℓ0)) / 2100 s
+    assert d["alpha_mean"] == pytest.approx(math.log(14 / 6.2) / 2100, rel=1e-12)
+    assert d["alpha_sd"] == pytest.approx(0.2 * d["alpha_mean"], rel=1e-12)
+    assert d["t_double"] == pytest.approx(2100, rel=1e-12)
+    assert d["eta1"] == 2e5 and d["eta0"] == 2000.0  # quasi-3D: η0 = 1e-2 η1
+    assert load_config(None).mode == "quasi3d"
+    assert parse_config({"model": {"mode": "full3d"}}).params.to_dict()["eta0"] == 20.0
+
+
+def test_units_convert_once():
+    c = parse_config({"params": {"R_nm": 700, "t_double_h": 1.0, "eta1_Pa_s": 1e5,
+                                 "eta0_over_eta1": 1e-3, "delta0_um": 0.02, "E0_Pa": 300.0}})
+    d = c.params.to_dict()
+    assert d["R"] == pytest.approx(0.7) and d["t_double"] == pytest.approx(3600)
+    assert d["eta0"] == pytest.approx(100.0) and d["delta0"] == pytest.approx(0.02)
+    c = parse_config({"params": {"Sigma0_mN_per_m": 0.01}})
+    assert c.params.to_dict()["Sigma0"] == pytest.approx(10.0)  # 1 mN/m = 10³ pN/μm
+
+
+def test_sigma0_delta0_round_trip():
+    for delta0 in (0.001, 0.032, 0.3):
+        s = sigma0_from_delta0(delta0, 0.8, 296.0)
+        assert delta0_from_sigma0(s, 0.8, 296.0) == pytest.approx(delta0, rel=1e-13)
+
+
+@pytest.mark.parametrize("table,pattern", [
+    ({"params": {"R": 0.8}}, r"params.R = 0.8 has no unit: write one of R_um"),
+    ({"params": {"R_um": -0.8}}, r"params.R_um = -0.8 is not allowed: must be > 0 μm"),
+    ({"params": {"l0_um": 0}}, r"params.l0_um = 0 is not allowed: must be > 0 μm"),
+    ({"params": {"E0_Pa": -1}}, r"params.E0_Pa = -1 is not allowed: must be > 0 Pa"),
+    ({"params": {"eta0_Pa_s": 0}}, r"params.eta0_Pa_s = 0 is not allowed: must be > 0"),
+    ({"params": {"eta1_Pa_s": -5}}, r"params.eta1_Pa_s = -5 is not allowed"),
+    ({"params": {"delta0_over_R": 1.0}}, r"params.delta0_over_R = 1 is not allowed: must be in \[0, 1\)"),
+    ({"params": {"delta0_um": 0.9}}, r"params.delta0_um = 0.9 is not allowed: must be in \[0, R\)"),
+    ({"params": {"Sigma0_pN_per_um": 1e4}}, r"params.Sigma0_pN_per_um = 10000 is not allowed: it gives δ0"),
+    ({"params": {"R_furlong": 1}}, r"unknown unit 'furlong' for R"),
+    ({"params": {"colour_um": 1}}, r"params.colour_um: unknown key"),
+    ({"params": {"t_double_min": 35, "alpha_mean_per_h": 1}}, r"give only one of"),
+    ({"params": {"nu": 0.7}}, r"params.nu = 0.7 is not allowed: must be in \(-1, 0.5\]"),
+    ({"params": {"R_um": "big"}}, r"params.R_um = 'big' is not allowed: must be a number"),
+    ({"model": {"mode": "2d"}}, r"model.mode = '2d' is not allowed"),
+    ({"physics": {}}, r"unknown section \[physics\]"),
+])
+def test_bad_input_one_line(table, pattern):
+    with pytest.raises(ConfigError, match=pattern) as e:
+        parse_config(table)
+    assert "\n" not in str(e.value)
+
+
+def test_validate_params_names_field():
+    p = default_params("full3d").replace(eta1=-1.0)
+    with pytest.raises(ConfigError, match=r"params.eta1 = -1 is not allowed"):
+        validate_params(p)
+
+
+def test_cli_params_json(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[model]\nmode = "full3d"\n[params]\ndelta0_over_R = 0.05\n')
+    assert main(["params", str(cfg), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    for k in ("R", "l0", "E0", "E_surface", "Sigma0", "delta0", "alpha_mean", "alpha_sd",
+              "l_div", "t_double", "eta0", "eta1"):
+        assert isinstance(d[k], float)
+    assert d["delta0"] == pytest.approx(0.04) and d["eta0"] == 20.0
+    assert main(["params"]) == 0
+    assert "rest penetration" in capsys.readouterr().out
+
+
+def test_cli_bad_config_exit_code(tmp_path, capsys):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text("[params]\nR_um = -1\n")
+    assert main(["params", str(cfg)]) == 2
+    assert "params.R_um = -1 is not allowed" in capsys.readouterr().err
+
+
+def test_help_is_fast_and_does_not_import_jax():
+    code = ("import sys; from biofilm_jax.cli import build_parser; build_parser(); "
+            "print('jax_md' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
