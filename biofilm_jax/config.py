@@ -42,8 +42,8 @@ from .params import (
     sigma0_from_delta0,
 )
 
-__all__ = ["ConfigError", "ModelConfig", "load_config", "parse_config", "validate_params",
-           "register_section"]
+__all__ = ["ConfigError", "ModelConfig", "RunConfig", "InitConfig", "load_config",
+           "parse_config", "validate_params", "config_to_dict", "config_from_dict"]
 
 
 class ConfigError(ValueError):
@@ -69,22 +69,101 @@ _UNITS = {
 }
 _DIMENSIONLESS = {"nu", "delta0_over_R", "alpha_sd_rel", "eta0_over_eta1"}
 
-# Extra sections other modules (the simulator) register: name → validator(dict) → object
-_SECTIONS: dict[str, Any] = {}
+SCHEMES = ("semi_implicit", "euler")
 
 
-def register_section(name: str, parser) -> None:
-    """Let another module own a config section: ``parser(table, where) -> value``."""
-    _SECTIONS[name] = parser
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    """The [run] section: how long, how finely, how reproducibly (s, μm).
+
+    Attributes:
+      t_end: simulated duration (s).
+      dt: mechanics step (s).
+      scheme: "semi_implicit" (block-Jacobi linearly implicit Euler, default)
+        or "euler" (explicit).
+      frame_interval: time between saved frames (s); also the chunk length.
+      checkpoint_every: frames between checkpoints.
+      seed: random seed (growth rates at birth).
+      dtype: "float64" or "float32".
+      capacity: initial number of cell slots (0: automatic, grows as needed).
+      skin: neighbour-list skin (μm).
+    """
+
+    t_end: float = 10 * 3600.0
+    dt: float = 2.0
+    scheme: str = "semi_implicit"
+    frame_interval: float = 300.0
+    checkpoint_every: int = 1
+    seed: int = 0
+    dtype: str = "float64"
+    capacity: int = 0
+    skin: float = 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class InitConfig:
+    """The [init] section: the founder cells (μm).
+
+    ``n_cells`` founders, horizontal at the rest height R − δ0, length ℓ0;
+    one founder sits at the origin along x; more are placed on a square
+    lattice of pitch ``spacing`` with random in-plane orientations.
+    """
+
+    n_cells: int = 1
+    spacing: float = 4.0
+
+
+_RUN_KEYS = {  # key → (field, factor, kind)
+    "t_end_s": ("t_end", 1.0, "pos"), "t_end_min": ("t_end", 60.0, "pos"), "t_end_h": ("t_end", 3600.0, "pos"),
+    "dt_s": ("dt", 1.0, "pos"), "dt_min": ("dt", 60.0, "pos"),
+    "frame_interval_s": ("frame_interval", 1.0, "pos"), "frame_interval_min": ("frame_interval", 60.0, "pos"),
+    "checkpoint_every": ("checkpoint_every", 1, "posint"),
+    "seed": ("seed", 1, "int"), "capacity": ("capacity", 1, "nonnegint"),
+    "skin_um": ("skin", 1.0, "pos"),
+    "scheme": ("scheme", None, SCHEMES), "dtype": ("dtype", None, ("float64", "float32")),
+}
+_INIT_KEYS = {"n_cells": ("n_cells", 1, "posint"), "spacing_um": ("spacing", 1.0, "pos")}
+
+
+def _parse_table(table, keys, cls, where):
+    vals = {}
+    for key, value in table.items():
+        if key not in keys:
+            stem = key.split("_")[0]
+            hint = [k for k in keys if k.startswith(stem)]
+            if hint and key not in keys and any(k.startswith(key + "_") for k in keys):
+                raise ConfigError(f"{where}.{key} = {value!r} has no unit: write one of {', '.join(hint)}")
+            raise ConfigError(f"{where}.{key}: unknown key; allowed keys: {', '.join(sorted(keys))}")
+        field, factor, kind = keys[key]
+        if isinstance(kind, tuple):
+            if value not in kind:
+                raise ConfigError(f"{where}.{key} = {value!r} is not allowed: must be one of {', '.join(kind)}")
+            v = value
+        elif kind in ("int", "posint", "nonnegint"):
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ConfigError(f"{where}.{key} = {value!r} is not allowed: must be an integer")
+            if kind == "posint" and value < 1 or kind == "nonnegint" and value < 0:
+                raise ConfigError(f"{where}.{key} = {value!r} is not allowed: must be >= {1 if kind == 'posint' else 0}")
+            v = value
+        else:
+            v = _number(where, key, value)
+            if not v > 0:
+                raise ConfigError(f"{where}.{key} = {value!r} is not allowed: must be > 0")
+            v *= factor
+        if field in vals:
+            raise ConfigError(f"{where}.{key} = {value!r}: {field} is given twice")
+        vals[field] = v
+    return cls(**vals)
 
 
 @dataclasses.dataclass(frozen=True)
 class ModelConfig:
-    """A resolved configuration: the model mode, the parameters, extra sections."""
+    """A resolved configuration: model mode, parameters, run and init sections."""
 
     mode: str
     params: Params
-    sections: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    run: RunConfig = RunConfig()
+    init: InitConfig = InitConfig()
     source: str = "<defaults>"
 
 
@@ -239,7 +318,7 @@ def validate_params(p: Params) -> None:
 
 def parse_config(data: Mapping[str, Any], source: str = "<dict>") -> ModelConfig:
     """Resolve a configuration given as a nested dict (e.g. parsed TOML)."""
-    known = {"model", "params", *_SECTIONS}
+    known = {"model", "params", "run", "init"}
     for sec, val in data.items():
         if sec not in known:
             raise ConfigError(f"{source}: unknown section [{sec}]; allowed: {', '.join(sorted(known))}")
@@ -253,19 +332,59 @@ def parse_config(data: Mapping[str, Any], source: str = "<dict>") -> ModelConfig
         k = next(iter(model))
         raise ConfigError(f"model.{k}: unknown key; allowed keys: mode")
     params = _parse_params(data.get("params", {}), mode, "params")
-    sections = {name: parser(data.get(name, {}), name) for name, parser in _SECTIONS.items()}
-    return ModelConfig(mode=mode, params=params, sections=sections, source=source)
+    run = _parse_table(data.get("run", {}), _RUN_KEYS, RunConfig, "run")
+    if run.frame_interval < run.dt:
+        raise ConfigError(f"run.frame_interval = {run.frame_interval:g} s is not allowed: must be >= run.dt = {run.dt:g} s")
+    init = _parse_table(data.get("init", {}), _INIT_KEYS, InitConfig, "init")
+    return ModelConfig(mode=mode, params=params, run=run, init=init, source=source)
 
 
-def load_config(path: str | os.PathLike | None = None) -> ModelConfig:
-    """Load a TOML configuration file (None: the seed's defaults, quasi-3D)."""
-    if path is None:
-        return parse_config({}, "<defaults>")
+def config_to_dict(cfg: ModelConfig) -> dict:
+    """A resolved config as a plain dict (canonical units μm, pN, s), for files and JSON."""
+    return {"mode": cfg.mode, "params": cfg.params.to_dict(),
+            "run": dataclasses.asdict(cfg.run), "init": dataclasses.asdict(cfg.init),
+            "source": cfg.source}
+
+
+def config_from_dict(d: dict) -> ModelConfig:
+    """Inverse of `config_to_dict` (e.g. the config stored in a run file)."""
+    names = [f.name for f in dataclasses.fields(Params)]
+    return ModelConfig(mode=d["mode"], params=Params(**{k: d["params"][k] for k in names}),
+                       run=RunConfig(**d["run"]), init=InitConfig(**d["init"]),
+                       source=d.get("source", "<run file>"))
+
+
+def apply_overrides(data: dict, overrides) -> dict:
+    """Apply ``section.key=value`` strings (TOML values) to a raw config dict."""
+    out = {k: dict(v) for k, v in data.items()}
+    for item in overrides or ():
+        if "=" not in item or "." not in item.split("=", 1)[0]:
+            raise ConfigError(f"--set {item!r}: expected section.key=value, e.g. run.t_end_h=2")
+        lhs, rhs = item.split("=", 1)
+        sec, key = lhs.strip().split(".", 1)
+        try:
+            value = tomllib.loads(f"v = {rhs.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = rhs.strip()  # bare strings: scheme=euler
+        out.setdefault(sec, {})[key] = value
+    return out
+
+
+def read_toml(path) -> dict:
+    """The raw dict of a TOML file, with a one-line `ConfigError` on failure."""
     try:
         with open(path, "rb") as f:
-            data = tomllib.load(f)
+            return tomllib.load(f)
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such config file") from None
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{path}: not valid TOML: {e}") from None
-    return parse_config(data, str(path))
+
+
+def load_config(path: str | os.PathLike | None = None, overrides=None) -> ModelConfig:
+    """Load a TOML configuration file (None: the seed's defaults, quasi-3D).
+
+    ``overrides``: optional list of ``section.key=value`` strings (``--set``).
+    """
+    data = {} if path is None else read_toml(path)
+    return parse_config(apply_overrides(data, overrides), "<defaults>" if path is None else str(path))

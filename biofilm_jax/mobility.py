@@ -29,7 +29,8 @@ import jax.numpy as jnp
 
 from .surface import area_moments
 
-__all__ = ["friction_coefficients", "velocities", "advance_orientation"]
+__all__ = ["friction_coefficients", "velocities", "advance_orientation", "friction_matrix",
+           "tangent_basis", "cholesky_solve", "implicit_displacements"]
 
 
 def friction_coefficients(r, n, l, params):
@@ -91,3 +92,87 @@ def advance_orientation(n, ndot, dt):
     # sin(φ)/φ · dt · ṅ, with jnp.sinc(x) = sin(πx)/(πx) smooth at 0
     out = jnp.cos(phi) * n + (dt * jnp.sinc(phi / jnp.pi)) * ndot
     return out / jnp.linalg.norm(out, axis=-1, keepdims=True)
+
+
+def friction_matrix(K):
+    """The 6×6 friction matrix of S15 in (ṙ, ṅ) from `friction_coefficients`, (N, 6, 6)."""
+    N = K.shape[0]
+    M = jnp.zeros((N, 6, 6), K.dtype)
+    c = jnp.arange(3)
+    M = M.at[:, c, c].set(K[:, :, 0])
+    M = M.at[:, c, c + 3].set(K[:, :, 1])
+    M = M.at[:, c + 3, c].set(K[:, :, 1])
+    return M.at[:, c + 3, c + 3].set(K[:, :, 2])
+
+
+def tangent_basis(n):
+    """Two orthonormal vectors spanning the plane ⊥ n, shape (N, 3, 2)."""
+    ez = jnp.zeros_like(n).at[:, 2].set(1.0)
+    ex = jnp.zeros_like(n).at[:, 0].set(1.0)
+    ref = jnp.where((jnp.abs(n[:, 2]) < 0.9)[:, None], ez, ex)
+    t1 = jnp.cross(ref, n)
+    t1 = t1 / jnp.linalg.norm(t1, axis=-1, keepdims=True)
+    t2 = jnp.cross(n, t1)
+    return jnp.stack([t1, t2], -1)
+
+
+def cholesky_solve(A, b):
+    """Solve A x = b for a batch of small SPD matrices, unrolled (A (N,k,k), b (N,k)).
+
+    For k = 5 this is 10–20× faster than batched ``jnp.linalg.solve`` on CPU.
+    """
+    k = A.shape[-1]
+    L = [[None] * k for _ in range(k)]
+    for i in range(k):
+        for j in range(i + 1):
+            s = A[:, i, j]
+            for m in range(j):
+                s = s - L[i][m] * L[j][m]
+            if i == j:
+                L[i][i] = jnp.sqrt(s)
+            else:
+                L[i][j] = s / L[j][j]
+    y = [None] * k
+    for i in range(k):
+        s = b[:, i]
+        for m in range(i):
+            s = s - L[i][m] * y[m]
+        y[i] = s / L[i][i]
+    x = [None] * k
+    for i in reversed(range(k)):
+        s = y[i]
+        for m in range(i + 1, k):
+            s = s - L[m][i] * x[m]
+        x[i] = s / L[i][i]
+    return jnp.stack(x, -1)
+
+
+def implicit_displacements(F, G, n, K, D, dt, alive):
+    """Displacements (Δr, Δn) of one linearly implicit step, |n| = 1 constraint exact.
+
+    Solves (M/dt + D) Δq = (F, G) + λ (0, n), n·Δn = 0, per cell, in the
+    5-dimensional tangent space Δq = B y, B = [[I₃, 0], [0, T]] (T spans the
+    plane ⊥ n), by an unrolled Cholesky factorisation.  With D = 0 this is
+    exactly dt × `velocities` (the explicit Euler step).
+
+    Args:
+      F, G: (N, 3) generalized forces (pN, pN·μm); n: (N, 3);
+      K: (N, 3, 3) friction moments; D: (N, 6, 6) PSD stiffness blocks
+        (see `stiffness`); dt: step (s); alive: (N,) bool.
+
+    Returns:
+      (Δr, Δn), each (N, 3), zero for dead slots.
+    """
+    N = n.shape[0]
+    A6 = friction_matrix(K) / dt + D
+    T = tangent_basis(n)
+    B = jnp.zeros((N, 6, 5), n.dtype)
+    B = B.at[:, jnp.arange(3), jnp.arange(3)].set(1.0)
+    B = B.at[:, 3:, 3:].set(T)
+    A5 = jnp.einsum("nai,nab,nbj->nij", B, A6, B)
+    A5 = jnp.where(alive[:, None, None], A5, jnp.eye(5, dtype=n.dtype))
+    rhs = jnp.einsum("nai,na->ni", B, jnp.concatenate([F, G], -1))
+    rhs = jnp.where(alive[:, None], rhs, 0.0)
+    y = cholesky_solve(A5, rhs)
+    dq = jnp.einsum("nai,ni->na", B, y)
+    return dq[:, :3], dq[:, 3:]

@@ -1,0 +1,113 @@
+"""Neighbour lists for the colony, with jax-md's ``partition.neighbor_list``.
+
+Pairs are found from the cells' in-plane centres (x, y): two cells can touch
+only if their centre distance is below ℓ_i/2 + ℓ_j/2 + 2R ≤ ℓ_max + 2R, and
+the in-plane distance is never larger than the 3D one, so a 2D list with
+cutoff 2R + ℓ_max is a (slightly larger) superset of the contacts, also for
+stacked cells in full 3D.  The list is jax-md's ``OrderedSparse`` format:
+an int array (2, M) of pairs i < j, padded with the index N, which is what
+`energy.total_energy` takes as ``pairs``.
+
+jax-md has no mask: empty slots are *parked* on a lattice of their own in a
+band of the box beside the colony, spaced by more than the cutoff (so no
+parked slot has a neighbour and no cell-list bin holds more than one of
+them); they are also masked in the energy by ``alive``.  ``allocate`` is not
+jit-able: the host allocates (`NeighborGrid.allocate`), the jitted stepper
+calls ``update``, and the host checks ``did_buffer_overflow`` between chunks
+and re-allocates.  The cell list wraps positions periodically, so a cell
+that wanders outside the box is still found (the free-space metric filters
+the candidates); the host re-centres the box when the colony outgrows it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+__all__ = ["NeighborGrid", "contact_cutoff"]
+
+
+def contact_cutoff(R: float, l_max: float) -> float:
+    """Largest centre distance at which two cells of length ≤ l_max can touch (μm)."""
+    return 2.0 * R + l_max
+
+
+@dataclasses.dataclass(frozen=True)
+class NeighborGrid:
+    """Host-side description of the neighbour list: box, parking lattice, jax-md fns.
+
+    Attributes:
+      cutoff: pair cutoff on in-plane centre distance (μm).
+      skin: jax-md ``dr_threshold`` (μm); the list is rebuilt when a cell has
+        moved more than skin/2 since the last build.
+      origin: (2,) offset added to (x, y) so the colony sits in the box's
+        colony region.
+      box: (2,) box size (μm).
+      park: (capacity, 2) parking positions of empty slots.
+      fns: the jax-md ``NeighborListFns``.
+    """
+
+    cutoff: float
+    skin: float
+    origin: np.ndarray
+    box: np.ndarray
+    park: np.ndarray
+    fns: object
+    region: float  # half-width of the colony region around the origin (μm)
+
+    @staticmethod
+    def build(xy_alive: np.ndarray, capacity: int, cutoff: float, skin: float,
+              capacity_multiplier: float = 1.5) -> "NeighborGrid":
+        """Lay out the box for the current colony and a capacity of slots.
+
+        The colony region is a square of half-width 1.6× the current extent
+        plus two cutoffs (room for the area to double before re-centring);
+        the parking band below it holds one empty slot per bin.
+        """
+        from jax_md import partition, space  # lazy: importing jax_md takes seconds
+
+        xy_alive = np.asarray(xy_alive, float).reshape(-1, 2)
+        centre = xy_alive.mean(0) if len(xy_alive) else np.zeros(2)
+        extent = float(np.abs(xy_alive - centre).max()) if len(xy_alive) else 0.0
+        bin_size = cutoff + skin
+        half = 1.6 * extent + 2.0 * bin_size
+        width = 2.0 * half
+        spacing = 1.05 * bin_size
+        per_row = max(1, int(width // spacing))
+        rows = int(math.ceil(capacity / per_row))
+        band = rows * spacing + bin_size
+        box = np.array([width, width + band])
+        k = np.arange(capacity)
+        park = np.stack([(k % per_row + 0.5) * spacing, width + bin_size / 2 + (k // per_row + 0.5) * spacing], 1)
+        origin = np.array([half, half]) - centre
+        displacement, _ = space.free()
+        fns = partition.neighbor_list(
+            displacement, box, r_cutoff=cutoff, dr_threshold=skin,
+            capacity_multiplier=capacity_multiplier,
+            format=partition.NeighborListFormat.OrderedSparse,
+        )
+        return NeighborGrid(cutoff=cutoff, skin=skin, origin=origin, box=box, park=park, fns=fns,
+                            region=half)
+
+    def positions(self, r, alive):
+        """(capacity, 2) positions fed to jax-md: live cells in the box, empty slots parked.
+
+        Traceable (used inside the jitted stepper)."""
+        import jax.numpy as jnp
+
+        xy = r[:, :2] + jnp.asarray(self.origin, r.dtype)
+        return jnp.where(alive[:, None], xy, jnp.asarray(self.park, r.dtype))
+
+    def allocate(self, r, alive, extra_per_cell: int = 0):
+        """A new jax-md neighbour list for the state (host side, not jit-able)."""
+        return self.fns.allocate(self.positions(r, alive), extra_capacity=extra_per_cell)
+
+    def outgrown(self, xy_alive: np.ndarray) -> bool:
+        """True when live cells come within one bin of the colony region's edge."""
+        if len(xy_alive) == 0:
+            return False
+        c = np.asarray(xy_alive) + self.origin
+        margin = self.cutoff + self.skin
+        return bool((c.min() < margin) or (c.max() > 2 * self.region - margin))

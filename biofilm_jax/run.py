@@ -1,0 +1,361 @@
+"""Host driver of a colony run: chunks, capacity growth, neighbour lists, files.
+
+`simulate` grows a colony from its founders to ``run.t_end`` in jitted chunks
+of one frame interval each (`simulate.run_chunk`).  Between chunks it
+
+* checks every overflow flag — cell slots, event buffers, the neighbour
+  list — and, if one is set, grows that buffer (capacity ×2) and *redoes*
+  the chunk from its start state, so no cell and no event is ever dropped;
+* checks the state for NaN/Inf and, if found, replays the chunk step by step
+  to report the first bad step (time, cell id, quantity);
+* writes the frame, the events and a checkpoint to the HDF5 run file, and
+  flushes it.
+
+Resuming (`resume`) restores the checkpoint — state, capacity, neighbour
+grid — and continues; because each chunk rebuilds its neighbour list from
+its start state and growth rates are keyed by cell id, a resumed run
+reproduces the uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+__all__ = ["simulate", "resume", "RunResult", "initial_carry", "summarize_cells"]
+
+
+@dataclasses.dataclass
+class RunResult:
+    """What a run returns: the file, the final live cells and a summary."""
+
+    path: str | None
+    t: float
+    cells: dict
+    summary: dict
+    wall_time: float
+
+
+def _dtype(name):
+    import jax
+    import jax.numpy as jnp
+
+    if name == "float64":
+        jax.config.update("jax_enable_x64", True)
+        return jnp.float64
+    return jnp.float32
+
+
+def initial_carry(cfg, dtype, capacity: int, key):
+    """Founders (config [init]) in a carry of the given capacity."""
+    import jax
+    import jax.numpy as jnp
+
+    from .simulate import SimCarry, alpha_for_ids, empty_events
+    from .state import make_state
+
+    p = cfg.params
+    m = cfg.init.n_cells
+    side = int(math.ceil(math.sqrt(m)))
+    k = np.arange(m)
+    xy = np.stack([k % side, k // side], 1).astype(float) * cfg.init.spacing
+    xy -= xy.mean(0)
+    phi = np.array(jax.random.uniform(jax.random.split(key)[1], (m,), minval=0, maxval=np.pi))
+    phi[0] = 0.0
+    n = np.stack([np.cos(phi), np.sin(phi), np.zeros(m)], 1)
+    z = float(p.R) - float(p.delta0)
+    r = np.c_[xy, np.full(m, z)]
+    state = make_state(r, n, float(p.l0), 0.0, capacity=capacity, dtype=dtype)
+    pd = p.astype(dtype)
+    alpha = alpha_for_ids(key, state.id, pd)
+    state = state.replace(alpha=jnp.where(state.alive, alpha, 0.0))
+    return SimCarry(cells=state, t=jnp.asarray(0.0, dtype), next_id=jnp.int32(m),
+                    n_removed=jnp.int32(0), n_divisions=jnp.int32(0),
+                    slot_overflow=jnp.asarray(False), events=empty_events(max(64, capacity), dtype))
+
+
+def _grow_capacity(carry, capacity):
+    import jax.numpy as jnp
+
+    c = carry.cells
+    pad = capacity - c.capacity
+
+    def p(x, fill):
+        return jnp.concatenate([x, jnp.full((pad,) + x.shape[1:], fill, x.dtype)])
+
+    n_pad = jnp.zeros((pad, 3), c.n.dtype).at[:, 0].set(1.0)
+    cells = c.replace(r=p(c.r, 0.0), n=jnp.concatenate([c.n, n_pad]), l=p(c.l, 0.0),
+                      alpha=p(c.alpha, 0.0), alive=p(c.alive, False), id=p(c.id, -1),
+                      parent=p(c.parent, -1), t_birth=p(c.t_birth, 0.0))
+    return dataclasses.replace(carry, cells=cells)
+
+
+def summarize_cells(cells: dict, R: float) -> dict:
+    """Counts of a frame's live cells: surface-touching, vertical fraction (n_z > 0.5)."""
+    r, n, l = cells["r"], cells["n"], cells["l"]
+    touching = r[:, 2] - 0.5 * l * np.abs(n[:, 2]) < R
+    vertical = np.abs(n[:, 2]) > 0.5
+    ns = int(touching.sum())
+    return {"n_alive": int(len(l)), "n_surface": ns,
+            "vertical_fraction": float((vertical & touching).sum() / ns) if ns else 0.0}
+
+
+class _Run:
+    """State of one run on the host (buffers, grid, file)."""
+
+    def __init__(self, cfg, dtype, key):
+        from .simulate import StepOptions
+
+        self.cfg, self.dtype, self.key = cfg, dtype, key
+        self.params = cfg.params.astype(dtype)
+        self.opts = StepOptions(mode=cfg.mode, scheme=cfg.run.scheme)
+        self.cutoff = 2.0 * float(cfg.params.R) + float(cfg.params.l_div) * 1.02
+        self.skin = cfg.run.skin
+
+    def regrid(self, carry):
+        from .neighbors import NeighborGrid
+
+        c = carry.cells
+        alive = np.asarray(c.alive)
+        xy = np.asarray(c.r)[alive, :2]
+        self.grid = NeighborGrid.build(xy, c.capacity, self.cutoff, self.skin)
+        self.allocate(carry)
+
+    def allocate(self, carry, factor=1.0):
+        import jax.numpy as jnp
+
+        c = carry.cells
+        nb = self.grid.allocate(c.r, c.alive)
+        N = c.capacity
+        occ = int(np.sum(np.asarray(nb.idx[0]) < N))
+        n_alive = max(1, int(np.sum(np.asarray(c.alive))))
+        # room for the pairs of a full capacity at the current pairs per cell
+        target = int(factor * max(1.5 * occ, 1.2 * occ / n_alive * N, 64))
+        if nb.max_occupancy < target:
+            extra = int(math.ceil((target - nb.max_occupancy) / N))
+            nb = self.grid.allocate(c.r, c.alive, extra_per_cell=extra)
+        self.nbrs = nb
+        self.origin = jnp.asarray(self.grid.origin, self.dtype)
+        self.park = jnp.asarray(self.grid.park, self.dtype)
+
+    def chunk(self, carry, n_steps):
+        from .simulate import run_chunk
+
+        import jax.numpy as jnp
+
+        return run_chunk(carry, self.nbrs, self.origin, self.park, self.params,
+                         jnp.asarray(self.cfg.run.dt, self.dtype), self.key, n_steps, self.opts)
+
+
+def _finite(cells, alive):
+    return all(np.all(np.isfinite(np.asarray(a)[alive])) for a in (cells.r, cells.n, cells.l))
+
+
+def _locate_blowup(run, carry0, n_steps, t0):
+    """Replay a chunk one step at a time; raise at the first non-finite state."""
+    from .integrate import NonFiniteStateError, check_finite
+
+    carry = carry0
+    for i in range(n_steps):
+        new, _ = run.chunk(carry, 1)
+        alive = np.asarray(carry.cells.alive)
+        if not _finite(new.cells, alive):
+            ids = np.asarray(carry.cells.id)
+            fields = {k: np.asarray(getattr(new.cells, k))[alive] for k in ("r", "n", "l")}
+            try:
+                check_finite(t0 + (i + 1) * run.cfg.run.dt, **fields)
+            except NonFiniteStateError as e:
+                bad = [j for j in range(alive.sum())
+                       if not all(np.all(np.isfinite(fields[k][j])) for k in fields)]
+                raise NonFiniteStateError(f"{e} [cell id {int(ids[alive][bad[0]])}]") from None
+        carry = new
+    raise NonFiniteStateError(f"non-finite state in the chunk starting at t = {t0:g} s")
+
+
+def _cells_dict(cells):
+    alive = np.asarray(cells.alive)
+    return {k: np.asarray(getattr(cells, k))[alive] for k in
+            ("r", "n", "l", "alpha", "id", "parent", "t_birth")}
+
+
+def _events_dicts(ev):
+    nd, nr = int(ev.n_div), int(ev.n_rem)
+    div = {"t": np.asarray(ev.div_t)[:nd], "mother": np.asarray(ev.div_mother)[:nd],
+           "d1": np.asarray(ev.div_d1)[:nd], "d2": np.asarray(ev.div_d2)[:nd]}
+    rem = {"t": np.asarray(ev.rem_t)[:nr], "id": np.asarray(ev.rem_id)[:nr],
+           "r": np.asarray(ev.rem_r)[:nr], "n": np.asarray(ev.rem_n)[:nr], "l": np.asarray(ev.rem_l)[:nr]}
+    return div, rem
+
+
+def _checkpoint_arrays(carry, run):
+    c = carry.cells
+    arrays = {k: np.asarray(getattr(c, k)) for k in ("r", "n", "l", "alpha", "alive", "id", "parent", "t_birth")}
+    arrays.update(grid_origin=run.grid.origin, grid_box=run.grid.box, grid_park=run.grid.park,
+                  grid_region=np.asarray(run.grid.region))
+    attrs = {"t": float(carry.t), "next_id": int(carry.next_id), "n_removed": int(carry.n_removed),
+             "n_divisions": int(carry.n_divisions), "event_size": int(carry.events.div_t.shape[0])}
+    return arrays, attrs
+
+
+def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frames=None):
+    """Run a colony per the config; write frames to ``out`` (HDF5) if given.
+
+    Args:
+      cfg: a `config.ModelConfig` (see `config.load_config`).
+      out: path of the run file (None: keep only the final state in memory).
+      progress: show a tqdm progress bar (simulated time, cells, speed).
+      resume_from: internal, used by `resume`.
+      stop_after_frames: stop after this many new frames (tests, interruption).
+
+    Returns:
+      `RunResult` with the final live cells (numpy) and a summary.
+
+    Raises:
+      integrate.NonFiniteStateError naming time, cell and quantity if the
+      state blows up (the file keeps every frame before).
+    """
+    import jax
+    import jax.numpy as jnp
+    from tqdm.auto import tqdm
+
+    from .config import config_to_dict
+    from .io import RunWriter
+    from .simulate import SimCarry, empty_events
+    from .state import CellState
+
+    wall0 = time.perf_counter()
+    dtype = _dtype(cfg.run.dtype)
+    key = jax.random.PRNGKey(cfg.run.seed)
+    run = _Run(cfg, dtype, key)
+    R = float(cfg.params.R)
+    dt = cfg.run.dt
+    steps_per_frame = max(1, int(round(cfg.run.frame_interval / dt)))
+    frame_dt = steps_per_frame * dt
+    n_frames = int(math.ceil(cfg.run.t_end / frame_dt - 1e-9))
+
+    if resume_from is None:
+        m = cfg.init.n_cells
+        capacity = cfg.run.capacity or max(16, 1 << int(math.ceil(math.log2(2 * m))))
+        carry = initial_carry(cfg, dtype, capacity, key)
+        run.regrid(carry)
+        frame0 = 0
+        writer = RunWriter(out, config_to_dict(cfg), mode="w", float_dtype=cfg.run.dtype) if out else None
+        if writer:
+            writer.write_frame(0.0, _cells_dict(carry.cells), 0, 0)
+            writer.flush()
+    else:
+        arrays, attrs, frame0, writer = resume_from
+        cells = CellState(**{k: jnp.asarray(arrays[k], dtype) if arrays[k].dtype.kind == "f"
+                             else jnp.asarray(arrays[k]) for k in
+                             ("r", "n", "l", "alpha", "alive", "id", "parent", "t_birth")})
+        carry = SimCarry(cells=cells, t=jnp.asarray(attrs["t"], dtype), next_id=jnp.int32(attrs["next_id"]),
+                         n_removed=jnp.int32(attrs["n_removed"]), n_divisions=jnp.int32(attrs["n_divisions"]),
+                         slot_overflow=jnp.asarray(False),
+                         events=empty_events(int(attrs["event_size"]), dtype))
+        from .neighbors import NeighborGrid
+
+        g = NeighborGrid.build(np.zeros((1, 2)), cells.capacity, run.cutoff, run.skin)
+        run.grid = dataclasses.replace(g, origin=arrays["grid_origin"], box=arrays["grid_box"],
+                                       park=arrays["grid_park"], region=float(arrays["grid_region"]))
+        from jax_md import partition, space
+
+        run.grid = dataclasses.replace(run.grid, fns=partition.neighbor_list(
+            space.free()[0], run.grid.box, r_cutoff=run.cutoff, dr_threshold=run.skin,
+            capacity_multiplier=1.5, format=partition.NeighborListFormat.OrderedSparse))
+        run.allocate(carry)
+
+    bar = tqdm(total=round(cfg.run.t_end / 3600, 4), unit="h", disable=not progress,
+               desc="biofilm", bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} h sim [{elapsed}<{remaining}{postfix}]")
+    bar.update(round(frame0 * frame_dt / 3600, 4))
+    last_cells = None
+    t_start = float(carry.t)
+    try:
+        written = 0
+        for frame in range(frame0, n_frames):
+            t0 = float(carry.t)
+            k = min(steps_per_frame, int(round((cfg.run.t_end - t0) / dt)))
+            if k <= 0:
+                break
+            start = dataclasses.replace(carry, slot_overflow=jnp.asarray(False),
+                                        events=empty_events(carry.events.div_t.shape[0], dtype))
+            while True:
+                new, nbrs = run.chunk(start, k)
+                overflow, nd, nr, nb_over = jax.device_get(
+                    (new.slot_overflow, new.events.n_div, new.events.n_rem, nbrs.did_buffer_overflow))
+                E = start.events.div_t.shape[0]
+                if overflow:
+                    cap = 2 * start.cells.capacity
+                    while cap < int(np.sum(np.asarray(start.cells.alive))) * 4:
+                        cap *= 2
+                    start = _grow_capacity(start, cap)
+                    start = dataclasses.replace(start, events=empty_events(max(E, cap), dtype))
+                    run.regrid(start)
+                    continue
+                if nd > E or nr > E:
+                    start = dataclasses.replace(start, events=empty_events(2 * max(nd, nr, E), dtype))
+                    continue
+                if nb_over:
+                    run.allocate(start, factor=2.0)
+                    continue
+                break
+            if not _finite(new.cells, np.asarray(new.cells.alive)):
+                _locate_blowup(run, start, k, t0)
+            carry, run.nbrs = new, nbrs
+            cells = _cells_dict(carry.cells)
+            last_cells = cells
+            if writer:
+                div, rem = _events_dicts(carry.events)
+                writer.write_events(div, rem)
+                writer.write_frame(float(carry.t), cells, int(carry.n_removed), int(carry.n_divisions))
+                if (frame + 1 - frame0) % cfg.run.checkpoint_every == 0 or frame + 1 == n_frames:
+                    arrays, attrs = _checkpoint_arrays(carry, run)
+                    attrs["frame"] = writer.f["frames/t"].shape[0]
+                    writer.write_checkpoint(arrays, attrs)
+                writer.flush()
+            if run.grid.outgrown(cells["r"][:, :2]):
+                run.regrid(carry)
+            s = summarize_cells(cells, R)
+            speed = (float(carry.t) - t_start) / 60.0 / max(1e-9, time.perf_counter() - wall0)
+            bar.set_postfix_str(f"{s['n_alive']} cells, {int(carry.n_removed)} removed, "
+                                f"vertical {100 * s['vertical_fraction']:.0f}%, {speed:.1f} sim-min/s")
+            bar.update(round(k * dt / 3600, 4))
+            written += 1
+            if stop_after_frames is not None and written >= stop_after_frames:
+                break
+    finally:
+        bar.close()
+        if writer:
+            writer.close()
+    if last_cells is None:
+        last_cells = _cells_dict(carry.cells)
+    summary = summarize_cells(last_cells, R)
+    summary.update(t=float(carry.t), n_removed=int(carry.n_removed), n_divisions=int(carry.n_divisions),
+                   capacity=int(carry.cells.capacity))
+    wall = time.perf_counter() - wall0
+    summary["wall_time_s"] = wall
+    return RunResult(path=str(out) if out else None, t=float(carry.t), cells=last_cells,
+                     summary=summary, wall_time=wall)
+
+
+def resume(path, *, progress=True, t_end=None):
+    """Continue an interrupted run from its last checkpoint (same file).
+
+    Args:
+      path: the run file.
+      t_end: optional new end time (s); default the config's.
+    """
+    from .config import config_from_dict
+    from .io import RunFile, RunWriter
+
+    rf = RunFile(path)
+    arrays, attrs = rf.checkpoint()
+    cfg = config_from_dict(rf.config)
+    if t_end is not None:
+        cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, t_end=float(t_end)))
+    writer = RunWriter(path, mode="a")
+    frame = int(attrs["frame"])
+    writer.truncate(frame, float(attrs["t"]))
+    return simulate(cfg, path, progress=progress, resume_from=(arrays, attrs, frame - 1, writer))

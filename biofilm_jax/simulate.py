@@ -1,0 +1,261 @@
+"""The colony stepper: mechanics, growth and division inside one ``lax.scan``.
+
+One step of length dt (s):
+
+1. mechanics — overdamped motion under the total energy S16 (forces by
+   ``jax.grad``) with the mobility of S15/S17, by either
+   * ``"euler"``: explicit Euler, Δq = dt·q̇ (stable only for dt below ~2×
+     the fastest relaxation time, η0/(3E) per cell on the surface), or
+   * ``"semi_implicit"``: block-Jacobi linearly implicit Euler,
+     (M/dt + D) Δq = f with D the per-cell stiffness blocks of `stiffness`
+     — the stiff per-cell modes (height, tilt, a cell against its own
+     contacts) are implicit, so dt is set by accuracy, not by the fastest mode;
+2. quasi-3D only: cells whose centre line no longer touches the surface are
+   removed (and logged);
+3. growth — exact S4 over dt;
+4. division of every cell with ℓ ≥ ℓ_div = 2ℓ0 + 2R into two daughters at
+   r ± (R + ℓ_d/2) n of length ℓ_d = (ℓ − 2R)/2 (= ℓ0 at ℓ = ℓ_div; the
+   generalisation keeps the seed's "same total cell length" when a step
+   overshoots ℓ_div), placed into free slots found by prefix sums; each
+   daughter gets a new id, its mother's id as parent, the birth time, and a
+   growth rate drawn from N(⟨α⟩, sd²) keyed by its id (so results do not
+   depend on the capacity or on how the run was chunked).
+
+Nothing is dropped: when there are fewer free slots than dividing cells, or
+the event buffer or the neighbour list overflows, a flag is raised and the
+host (`run.py`) grows the capacity and redoes the chunk.
+
+The same step serves two drivers: `run_chunk` (neighbour list, host loop,
+any size) and `simulate_dense` (all pairs, fixed capacity, pure: jit-,
+vmap- and grad-able — for sweeps and gradient fits of small colonies).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import partial
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from .energy import all_pairs, generalized_forces
+from .growth import grow_length
+from .mobility import advance_orientation, friction_coefficients, implicit_displacements, velocities
+from .state import CellState
+from .stiffness import contact_gn_blocks, surface_hessian_zn
+
+__all__ = ["Events", "StepOptions", "SimCarry", "mechanics_step", "colony_step",
+           "run_chunk", "simulate_dense", "empty_events", "detached", "alpha_for_ids"]
+
+
+@dataclasses.dataclass(frozen=True)
+class StepOptions:
+    """Static choices of the stepper (hashable; a change recompiles)."""
+
+    mode: str = "quasi3d"        # "quasi3d" removes detached cells, "full3d" keeps them
+    scheme: str = "semi_implicit"  # or "euler"
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Events:
+    """Fixed-size event buffers filled during a chunk (drained by the host).
+
+    Division k: time div_t[k] (s), mother id div_mother[k], daughters
+    div_d1[k], div_d2[k].  Removal k (quasi-3D): time rem_t[k], cell rem_id[k]
+    with its last r, n, ℓ.  n_div, n_rem count the events (may exceed the
+    buffer size: then the chunk is redone with a larger buffer).
+    """
+
+    div_t: Any
+    div_mother: Any
+    div_d1: Any
+    div_d2: Any
+    rem_t: Any
+    rem_id: Any
+    rem_r: Any
+    rem_n: Any
+    rem_l: Any
+    n_div: Any
+    n_rem: Any
+
+
+def empty_events(size: int, dtype) -> Events:
+    z = jnp.zeros((size,), dtype)
+    zi = jnp.full((size,), -1, jnp.int32)
+    return Events(div_t=z, div_mother=zi, div_d1=zi, div_d2=zi, rem_t=z, rem_id=zi,
+                  rem_r=jnp.zeros((size, 3), dtype), rem_n=jnp.zeros((size, 3), dtype),
+                  rem_l=z, n_div=jnp.int32(0), n_rem=jnp.int32(0))
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class SimCarry:
+    """Everything that evolves: cells, clock and counters, event buffers."""
+
+    cells: CellState
+    t: Any            # simulated time, s
+    next_id: Any      # int32: the id the next newborn cell gets
+    n_removed: Any    # int32: cells removed so far (quasi-3D)
+    n_divisions: Any  # int32: divisions so far
+    slot_overflow: Any  # bool: a division found no free slot in this chunk
+    events: Events
+
+
+def alpha_for_ids(key, ids, params):
+    """Growth rate of each cell, a deterministic draw from N(⟨α⟩, sd²) keyed by id (1/s)."""
+    dtype = jnp.result_type(params.alpha_mean)
+    z = jax.vmap(lambda i: jax.random.normal(jax.random.fold_in(key, i), (), dtype))(ids)
+    a = params.alpha_mean + params.alpha_sd * z
+    return jnp.maximum(a, 1e-3 * params.alpha_mean)
+
+
+def detached(r, n, l, R):
+    """True where the whole centre line is above z = R (no surface contact, S7)."""
+    return r[:, 2] - 0.5 * l * jnp.abs(n[:, 2]) >= R
+
+
+def mechanics_step(cells: CellState, pairs, params, dt, scheme: str):
+    """Positions and orientations after one mechanics step (see module docstring)."""
+    r, n, l, alive = cells.r, cells.n, cells.l, cells.alive
+    F, G = generalized_forces(r, n, l, alive, params, pairs)
+    K = friction_coefficients(r, n, l, params)
+    if scheme == "euler":
+        rdot, ndot = velocities(F, G, n, K)
+        dr, dn = dt * rdot, dt * ndot
+    elif scheme == "semi_implicit":
+        hzz, hzn, hnn = surface_hessian_zn(r, n, l, params)
+        D = contact_gn_blocks(r, n, l, alive, params, pairs)
+        D = D.at[:, 2, 2].add(hzz).at[:, 2, 5].add(hzn).at[:, 5, 2].add(hzn).at[:, 5, 5].add(hnn)
+        kappa = jnp.maximum(jnp.sum(n * G, -1), 0.0)  # curvature of |n| = 1
+        idx = jnp.arange(3, 6)
+        D = D.at[:, idx, idx].add(kappa[:, None])
+        dr, dn = implicit_displacements(F, G, n, K, D, dt, alive)
+    else:
+        raise ValueError(f"scheme = {scheme!r} is not allowed: must be 'semi_implicit' or 'euler'")
+    live = alive[:, None]
+    r = jnp.where(live, r + dr, r)
+    n = jnp.where(live, advance_orientation(n, dn, 1.0), n)
+    return r, n
+
+
+def _scatter(arr, idx, val):
+    return arr.at[idx].set(val, mode="drop")
+
+
+def colony_step(carry: SimCarry, pairs, params, dt, key, opts: StepOptions) -> SimCarry:
+    """One full step: mechanics, removal (quasi-3D), growth, division."""
+    c = carry.cells
+    N = c.capacity
+    r, n = mechanics_step(c, pairs, params, dt, opts.scheme)
+    alive = c.alive
+    t = carry.t + dt
+    ev = carry.events
+    E = ev.div_t.shape[0]
+
+    # --- removal of detached cells (quasi-3D) ---
+    n_removed = carry.n_removed
+    if opts.mode == "quasi3d":
+        gone = alive & detached(r, n, c.l, params.R)
+        rank = jnp.cumsum(gone, dtype=jnp.int32) - 1
+        slot = jnp.where(gone, ev.n_rem + rank, E)
+        ev = dataclasses.replace(
+            ev,
+            rem_t=_scatter(ev.rem_t, slot, jnp.broadcast_to(t, (N,))),
+            rem_id=_scatter(ev.rem_id, slot, c.id),
+            rem_r=_scatter(ev.rem_r, slot, r), rem_n=_scatter(ev.rem_n, slot, n),
+            rem_l=_scatter(ev.rem_l, slot, c.l),
+            n_rem=ev.n_rem + jnp.sum(gone, dtype=jnp.int32),
+        )
+        alive = alive & ~gone
+        n_removed = n_removed + jnp.sum(gone, dtype=jnp.int32)
+
+    # --- growth, exact S4 ---
+    l = jnp.where(alive, grow_length(c.l, c.alpha, dt, params.R), c.l)
+
+    # --- division into free slots ---
+    dividing = alive & (l >= params.l_div)
+    rank = jnp.cumsum(dividing, dtype=jnp.int32) - 1
+    free_slots = jnp.nonzero(~alive, size=N, fill_value=N)[0]
+    n_free = jnp.sum(~alive, dtype=jnp.int32)
+    ok = dividing & (rank < n_free)
+    overflow = carry.slot_overflow | jnp.any(dividing & ~ok)
+    target = jnp.where(ok, free_slots[jnp.clip(rank, 0, N - 1)], N)
+    l_d = 0.5 * (l - 2.0 * params.R)
+    off = (params.R + 0.5 * l_d)[:, None] * n
+    id_a = carry.next_id + 2 * rank
+    id_b = id_a + 1
+    n_new = jnp.sum(ok, dtype=jnp.int32)
+    alpha_a = alpha_for_ids(key, jnp.where(ok, id_a, 0), params)
+    alpha_b = alpha_for_ids(key, jnp.where(ok, id_b, 0), params)
+
+    okc = ok[:, None]
+    r_new = jnp.where(okc, r + off, r)
+    r_new = _scatter(r_new, target, r - off)
+    n_new_arr = _scatter(n, target, n)
+    l_new = _scatter(jnp.where(ok, l_d, l), target, l_d)
+    alpha = _scatter(jnp.where(ok, alpha_a, c.alpha), target, alpha_b)
+    ids = _scatter(jnp.where(ok, id_a, c.id), target, id_b)
+    parent = _scatter(jnp.where(ok, c.id, c.parent), target, c.id)
+    t_birth = _scatter(jnp.where(ok, t, c.t_birth), target, jnp.broadcast_to(t, (N,)))
+    alive_new = _scatter(alive, target, jnp.ones((N,), bool))
+
+    slot = jnp.where(ok, ev.n_div + rank, E)
+    ev = dataclasses.replace(
+        ev,
+        div_t=_scatter(ev.div_t, slot, jnp.broadcast_to(t, (N,))),
+        div_mother=_scatter(ev.div_mother, slot, c.id),
+        div_d1=_scatter(ev.div_d1, slot, id_a), div_d2=_scatter(ev.div_d2, slot, id_b),
+        n_div=ev.n_div + n_new,
+    )
+    cells = CellState(r=r_new, n=n_new_arr, l=l_new, alpha=alpha, alive=alive_new, id=ids,
+                      parent=parent, t_birth=t_birth)
+    return SimCarry(cells=cells, t=t, next_id=carry.next_id + 2 * n_new, n_removed=n_removed,
+                    n_divisions=carry.n_divisions + n_new, slot_overflow=overflow, events=ev)
+
+
+@partial(jax.jit, static_argnames=("n_steps", "opts"))
+def run_chunk(carry: SimCarry, nbrs, origin, park, params, dt, key, n_steps: int, opts: StepOptions):
+    """n_steps colony steps with a jax-md neighbour list (updated every step).
+
+    The list is rebuilt at the start of the chunk (so a chunk's result is a
+    function of its start state alone — checkpoints resume bit for bit) and
+    whenever a cell has moved more than half the skin.
+
+    Returns (carry, nbrs); the host checks ``carry.slot_overflow``,
+    ``carry.events`` counts and ``nbrs.did_buffer_overflow``.
+    """
+
+    def positions(cells):
+        xy = cells.r[:, :2] + origin
+        return jnp.where(cells.alive[:, None], xy, park)
+
+    pos0 = positions(carry.cells)
+    far = dataclasses.replace(nbrs, reference_position=pos0 + 1e6)
+    nbrs = far.update(pos0)
+
+    def body(state, _):
+        carry, nbrs = state
+        nbrs = nbrs.update(positions(carry.cells))
+        carry = colony_step(carry, nbrs.idx, params, dt, key, opts)
+        return (carry, nbrs), None
+
+    (carry, nbrs), _ = jax.lax.scan(body, (carry, nbrs), None, length=n_steps)
+    return carry, nbrs
+
+
+def simulate_dense(carry: SimCarry, params, dt, key, n_steps: int, opts: StepOptions):
+    """n_steps colony steps with all pairs at a fixed capacity (pure, traceable).
+
+    For small colonies: ``jax.jit``, ``jax.vmap`` (e.g. over a batch of
+    parameters) and ``jax.grad`` (through the mechanics; divisions are
+    discrete events) all apply.  Check ``carry.slot_overflow`` afterwards.
+    """
+    pairs = all_pairs(carry.cells.capacity)
+
+    def body(carry, _):
+        return colony_step(carry, pairs, params, dt, key, opts), None
+
+    carry, _ = jax.lax.scan(body, carry, None, length=n_steps)
+    return carry
