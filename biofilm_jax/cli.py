@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 # (key, unit, description) for the human-readable parameter table
@@ -39,6 +40,62 @@ def _cmd_params(args) -> int:
     return 0
 
 
+def _print_summary(res, header):
+    s = res.summary
+    print(header)
+    print(f"  simulated time     {s['t'] / 3600:10.3f} h")
+    print(f"  cells alive        {s['n_alive']:10d}   (on the surface: {s['n_surface']})")
+    print(f"  cells removed      {s['n_removed']:10d}   (quasi-3D: detached from the surface)")
+    print(f"  divisions          {s['n_divisions']:10d}")
+    print(f"  vertical fraction  {100 * s['vertical_fraction']:10.1f} %  of surface cells (|n_z| > 0.5)")
+    print(f"  wall time          {s['wall_time_s']:10.1f} s")
+    if res.path:
+        print(f"  run file           {res.path}")
+
+
+def _cmd_run(args) -> int:
+    from .config import load_config
+    from .integrate import NonFiniteStateError
+    from .run import StepTooLargeError, simulate
+
+    overrides = list(args.set or [])
+    if args.seed is not None:
+        overrides.append(f"run.seed={args.seed}")
+    cfg = load_config(args.config, overrides)
+    out = args.out or (os.path.splitext(os.path.basename(args.config))[0] + ".h5")
+    try:
+        res = simulate(cfg, out, progress=not args.quiet)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: {out} holds every frame up to the last one written; "
+              f"continue with: biofilm-jax resume {out}", file=sys.stderr)
+        return 130
+    except (NonFiniteStateError, StepTooLargeError) as e:
+        print(f"biofilm-jax: error: {e}; {out} holds every frame before", file=sys.stderr)
+        return 1
+    _print_summary(res, f"run {cfg.source} ({cfg.mode}, {cfg.run.scheme}, dt = {cfg.run.dt:g} s)")
+    return 0
+
+
+def _cmd_resume(args) -> int:
+    from .integrate import NonFiniteStateError
+    from .run import StepTooLargeError, resume
+
+    if not os.path.exists(args.run):
+        print(f"biofilm-jax: error: {args.run}: no such run file", file=sys.stderr)
+        return 2
+    try:
+        res = resume(args.run, progress=not args.quiet,
+                     t_end=None if args.t_end_h is None else args.t_end_h * 3600.0)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: continue with: biofilm-jax resume {args.run}", file=sys.stderr)
+        return 130
+    except (NonFiniteStateError, StepTooLargeError, ValueError) as e:
+        print(f"biofilm-jax: error: {e}", file=sys.stderr)
+        return 1
+    _print_summary(res, f"resumed {args.run}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="biofilm-jax",
@@ -53,12 +110,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON (μm, pN, s)")
     p.set_defaults(func=_cmd_params)
 
-    try:  # continuum model commands, if that module is present
-        from . import continuum_cli
-    except ImportError:
-        continuum_cli = None
-    if continuum_cli is not None:
-        continuum_cli.register(sub)
+    p = sub.add_parser("run", help="grow a colony; writes an HDF5 run file")
+    p.add_argument("config", help="TOML config, e.g. configs/default.toml")
+    p.add_argument("--out", help="run file (default: CONFIG's name with .h5)")
+    p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                   help="override a config value, e.g. --set run.t_end_h=2 (repeatable)")
+    p.add_argument("--seed", type=int, help="random seed (same as --set run.seed=N)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("resume", help="continue an interrupted run from its last checkpoint")
+    p.add_argument("run", help="the run file")
+    p.add_argument("--t-end-h", type=float, help="new end time (h); default: the config's")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_resume)
+
+    for name in ("stability_cli", "continuum_cli", "render_cli"):  # optional command groups
+        try:
+            mod = __import__(f"{__package__}.{name}", fromlist=["register"])
+        except ImportError:
+            continue
+        mod.register(sub)
     return parser
 
 
