@@ -53,6 +53,19 @@ def _print_summary(res, header):
         print(f"  run file           {res.path}")
 
 
+def _compilation_cache():
+    """Persist compiled XLA programs between runs (a rerun skips most compile time)."""
+    import jax
+
+    path = os.environ.get("BIOFILM_JAX_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "biofilm_jax"))
+    try:
+        os.makedirs(path, exist_ok=True)
+        jax.config.update("jax_compilation_cache_dir", path)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    except Exception:  # a read-only home: just compile
+        pass
+
+
 def _cmd_run(args) -> int:
     from .config import load_config
     from .integrate import NonFiniteStateError
@@ -63,6 +76,7 @@ def _cmd_run(args) -> int:
         overrides.append(f"run.seed={args.seed}")
     cfg = load_config(args.config, overrides)
     out = args.out or (os.path.splitext(os.path.basename(args.config))[0] + ".h5")
+    _compilation_cache()
     try:
         res = simulate(cfg, out, progress=not args.quiet)
     except KeyboardInterrupt:
@@ -83,6 +97,7 @@ def _cmd_resume(args) -> int:
     if not os.path.exists(args.run):
         print(f"biofilm-jax: error: {args.run}: no such run file", file=sys.stderr)
         return 2
+    _compilation_cache()
     try:
         res = resume(args.run, progress=not args.quiet,
                      t_end=None if args.t_end_h is None else args.t_end_h * 3600.0)
@@ -93,6 +108,16 @@ def _cmd_resume(args) -> int:
         print(f"biofilm-jax: error: {e}", file=sys.stderr)
         return 1
     _print_summary(res, f"resumed {args.run}")
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    from .bench import bench
+
+    rows = bench(sizes=[int(x) for x in args.sizes.split(",")], dtypes=args.dtypes.split(","),
+                 schemes=args.schemes.split(","), steps=args.steps, repeats=args.repeats, mode=args.mode)
+    if args.json:
+        print(json.dumps(rows, indent=2))
     return 0
 
 
@@ -124,6 +149,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--t-end-h", type=float, help="new end time (h); default: the config's")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_resume)
+
+    p = sub.add_parser("bench", help="benchmark the colony step (ms/step, cell-steps/s)")
+    p.add_argument("--sizes", default="100,1000,5000", help="colony sizes (cells)")
+    p.add_argument("--dtypes", default="float32,float64")
+    p.add_argument("--schemes", default="semi_implicit,euler")
+    p.add_argument("--steps", type=int, default=20, help="steps per timed chunk")
+    p.add_argument("--repeats", type=int, default=5, help="timed chunks (median reported)")
+    p.add_argument("--mode", default="quasi3d", choices=["quasi3d", "full3d"])
+    p.add_argument("--json", action="store_true", help="also print the rows as JSON")
+    p.set_defaults(func=_cmd_bench)
 
     for name in ("stability_cli", "continuum_cli", "render_cli"):  # optional command groups
         try:

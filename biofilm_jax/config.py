@@ -69,7 +69,7 @@ _UNITS = {
 }
 _DIMENSIONLESS = {"nu", "delta0_over_R", "alpha_sd_rel", "eta0_over_eta1"}
 
-SCHEMES = ("semi_implicit", "euler")
+SCHEMES = ("semi_implicit", "euler", "adaptive")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,13 +80,21 @@ class RunConfig:
       t_end: simulated duration (s).
       dt: mechanics step (s).
       scheme: "semi_implicit" (block-Jacobi linearly implicit Euler, default)
-        or "euler" (explicit).
+        "euler" (explicit), or "adaptive" (error-controlled substeps of the
+        semi-implicit step, tolerance ``tol``).
       frame_interval: time between saved frames (s); also the chunk length.
       checkpoint_every: frames between checkpoints.
       seed: random seed (growth rates at birth).
       dtype: "float64" or "float32".
       capacity: initial number of cell slots (0: automatic, grows as needed).
       skin: neighbour-list skin (μm).
+      tol: "adaptive" scheme: local error tolerance per substep, in units of R.
+      division_angle_sd: s.d. (rad) of a random in-plane turn given to each
+        daughter at birth.  0 is the seed's literal rule (daughters keep n
+        exactly); but then a colony grown from one cell is a perfectly
+        straight chain that can only relieve its compression by standing up,
+        and it verticalizes at ~4 cells, unlike the seed's flat early
+        colonies.  The default 0.05 rad (3°) breaks that symmetry.
     """
 
     t_end: float = 10 * 3600.0
@@ -98,6 +106,8 @@ class RunConfig:
     dtype: str = "float64"
     capacity: int = 0
     skin: float = 1.0
+    division_angle_sd: float = 0.05
+    tol: float = 1e-3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,6 +130,8 @@ _RUN_KEYS = {  # key → (field, factor, kind)
     "checkpoint_every": ("checkpoint_every", 1, "posint"),
     "seed": ("seed", 1, "int"), "capacity": ("capacity", 1, "nonnegint"),
     "skin_um": ("skin", 1.0, "pos"),
+    "division_angle_sd_rad": ("division_angle_sd", 1.0, "nonneg"),
+    "tol_R": ("tol", 1.0, "pos"),
     "scheme": ("scheme", None, SCHEMES), "dtype": ("dtype", None, ("float64", "float32")),
 }
 _INIT_KEYS = {"n_cells": ("n_cells", 1, "posint"), "spacing_um": ("spacing", 1.0, "pos")}
@@ -147,7 +159,9 @@ def _parse_table(table, keys, cls, where):
             v = value
         else:
             v = _number(where, key, value)
-            if not v > 0:
+            if kind == "nonneg" and not v >= 0:
+                raise ConfigError(f"{where}.{key} = {value!r} is not allowed: must be >= 0")
+            if kind == "pos" and not v > 0:
                 raise ConfigError(f"{where}.{key} = {value!r} is not allowed: must be > 0")
             v *= factor
         if field in vals:

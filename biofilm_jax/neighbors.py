@@ -29,6 +29,23 @@ import numpy as np
 __all__ = ["NeighborGrid", "contact_cutoff"]
 
 
+_NEIGHBOR_FNS: dict = {}
+_CELL_LIST_FNS: dict = {}
+
+
+def _neighbor_fns(box: tuple, cutoff: float, skin: float, capacity_multiplier: float):
+    """jax-md neighbour-list functions, one object per layout (so jit caches hit)."""
+    key = (box, cutoff, skin, capacity_multiplier)
+    if key not in _NEIGHBOR_FNS:
+        from jax_md import partition, space  # lazy: importing jax_md takes seconds
+
+        _NEIGHBOR_FNS[key] = partition.neighbor_list(
+            space.free()[0], np.asarray(box), r_cutoff=cutoff, dr_threshold=skin,
+            capacity_multiplier=capacity_multiplier,
+            format=partition.NeighborListFormat.OrderedSparse)
+    return _NEIGHBOR_FNS[key]
+
+
 def contact_cutoff(R: float, l_max: float) -> float:
     """Largest centre distance at which two cells of length ≤ l_max can touch (μm)."""
     return 2.0 * R + l_max
@@ -55,24 +72,30 @@ class NeighborGrid:
     box: np.ndarray
     park: np.ndarray
     fns: object
-    region: float  # half-width of the colony region around the origin (μm)
+    region: float  # half-width of the colony region around the centre (μm)
+    centre: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
 
     @staticmethod
     def build(xy_alive: np.ndarray, capacity: int, cutoff: float, skin: float,
-              capacity_multiplier: float = 1.5) -> "NeighborGrid":
-        """Lay out the box for the current colony and a capacity of slots.
+              capacity_multiplier: float = 1.5, centre=None) -> "NeighborGrid":
+        """Lay out the box for a capacity of slots and the current colony.
 
-        The colony region is a square of half-width 1.6× the current extent
-        plus two cutoffs (room for the area to double before re-centring);
-        the parking band below it holds one empty slot per bin.
+        The colony region is a square centred on ``centre`` (default: the
+        colony's centroid) whose half-width is the larger of 1.6× the
+        colony's extent and the radius a surface layer of ``capacity`` cells
+        would cover (at 0.25 cells/μm²), plus two bins, rounded up to a power
+        of two in bins — so the layout depends on the capacity, not on when
+        it was built, and identical layouts share compiled code.  The parking
+        band below the region holds one empty slot per bin.
         """
-        from jax_md import partition, space  # lazy: importing jax_md takes seconds
-
         xy_alive = np.asarray(xy_alive, float).reshape(-1, 2)
-        centre = xy_alive.mean(0) if len(xy_alive) else np.zeros(2)
+        if centre is None:
+            centre = xy_alive.mean(0) if len(xy_alive) else np.zeros(2)
+        centre = np.asarray(centre, float)
         extent = float(np.abs(xy_alive - centre).max()) if len(xy_alive) else 0.0
         bin_size = cutoff + skin
-        half = 1.6 * extent + 2.0 * bin_size
+        need = max(1.6 * extent, 1.2 * math.sqrt(capacity / (0.25 * math.pi))) + 2.0 * bin_size
+        half = bin_size * 2.0 ** math.ceil(math.log2(need / bin_size))
         width = 2.0 * half
         spacing = 1.05 * bin_size
         per_row = max(1, int(width // spacing))
@@ -80,16 +103,12 @@ class NeighborGrid:
         band = rows * spacing + bin_size
         box = np.array([width, width + band])
         k = np.arange(capacity)
-        park = np.stack([(k % per_row + 0.5) * spacing, width + bin_size / 2 + (k // per_row + 0.5) * spacing], 1)
+        park = np.stack([(k % per_row + 0.5) * spacing,
+                         width + bin_size / 2 + (k // per_row + 0.5) * spacing], 1)
         origin = np.array([half, half]) - centre
-        displacement, _ = space.free()
-        fns = partition.neighbor_list(
-            displacement, box, r_cutoff=cutoff, dr_threshold=skin,
-            capacity_multiplier=capacity_multiplier,
-            format=partition.NeighborListFormat.OrderedSparse,
-        )
+        fns = _neighbor_fns(tuple(box.tolist()), cutoff, skin, capacity_multiplier)
         return NeighborGrid(cutoff=cutoff, skin=skin, origin=origin, box=box, park=park, fns=fns,
-                            region=half)
+                            region=half, centre=centre)
 
     def positions(self, r, alive):
         """(capacity, 2) positions fed to jax-md: live cells in the box, empty slots parked.
@@ -101,8 +120,17 @@ class NeighborGrid:
         return jnp.where(alive[:, None], xy, jnp.asarray(self.park, r.dtype))
 
     def allocate(self, r, alive, extra_per_cell: int = 0):
-        """A new jax-md neighbour list for the state (host side, not jit-able)."""
-        return self.fns.allocate(self.positions(r, alive), extra_capacity=extra_per_cell)
+        """A new jax-md neighbour list for the state (host side, not jit-able).
+
+        jax-md makes a new cell-list closure at every allocation; it is swapped
+        for a cached, identical one so that the jitted stepper (for which the
+        closure is static) is not recompiled for every new list.
+        """
+        nb = self.fns.allocate(self.positions(r, alive), extra_capacity=extra_per_cell)
+        if nb.cell_list_fn is not None:
+            key = (tuple(self.box.tolist()), self.cutoff, self.skin, nb.cell_list_capacity)
+            nb = dataclasses.replace(nb, cell_list_fn=_CELL_LIST_FNS.setdefault(key, nb.cell_list_fn))
+        return nb
 
     def outgrown(self, xy_alive: np.ndarray) -> bool:
         """True when live cells come within one bin of the colony region's edge."""

@@ -25,7 +25,16 @@ import time
 
 import numpy as np
 
-__all__ = ["simulate", "resume", "RunResult", "initial_carry", "summarize_cells"]
+__all__ = ["simulate", "resume", "RunResult", "initial_carry", "summarize_cells", "StepTooLargeError"]
+
+#: Largest displacement (in units of R) any point of a cell may make in one step: an
+#: unstable step grows geometrically and crosses it within a few steps, while the fast but
+#: physical relaxation of a detached cell in full 3D (≈ 1 μm/s) stays below it.
+MAX_MOVE = 2.0
+
+
+class StepTooLargeError(FloatingPointError):
+    """A cell moved more than MAX_MOVE·R in one step: dt is too large to be trusted."""
 
 
 @dataclasses.dataclass
@@ -43,6 +52,7 @@ def _dtype(name):
     import jax
     import jax.numpy as jnp
 
+    jax.config.update("jax_numpy_dtype_promotion", "standard")
     if name == "float64":
         jax.config.update("jax_enable_x64", True)
         return jnp.float64
@@ -74,7 +84,9 @@ def initial_carry(cfg, dtype, capacity: int, key):
     state = state.replace(alpha=jnp.where(state.alive, alpha, 0.0))
     return SimCarry(cells=state, t=jnp.asarray(0.0, dtype), next_id=jnp.int32(m),
                     n_removed=jnp.int32(0), n_divisions=jnp.int32(0),
-                    slot_overflow=jnp.asarray(False), events=empty_events(max(64, capacity), dtype))
+                    slot_overflow=jnp.asarray(False), max_move=jnp.asarray(0.0, dtype),
+                    events=empty_events(max(64, capacity), dtype), h=jnp.asarray(cfg.run.dt, dtype),
+                    n_substeps=jnp.int32(0), n_failed=jnp.int32(0))
 
 
 def _grow_capacity(carry, capacity):
@@ -111,7 +123,8 @@ class _Run:
 
         self.cfg, self.dtype, self.key = cfg, dtype, key
         self.params = cfg.params.astype(dtype)
-        self.opts = StepOptions(mode=cfg.mode, scheme=cfg.run.scheme)
+        self.opts = StepOptions(mode=cfg.mode, scheme=cfg.run.scheme, tol=float(cfg.run.tol),
+                                division_angle_sd=float(cfg.run.division_angle_sd))
         self.cutoff = 2.0 * float(cfg.params.R) + float(cfg.params.l_div) * 1.02
         self.skin = cfg.run.skin
 
@@ -121,7 +134,9 @@ class _Run:
         c = carry.cells
         alive = np.asarray(c.alive)
         xy = np.asarray(c.r)[alive, :2]
-        self.grid = NeighborGrid.build(xy, c.capacity, self.cutoff, self.skin)
+        centre = self.centre if hasattr(self, "centre") else None
+        self.grid = NeighborGrid.build(xy, c.capacity, self.cutoff, self.skin, centre=centre)
+        self.centre = self.grid.centre  # the colony's origin stays put for the whole run
         self.allocate(carry)
 
     def allocate(self, carry, factor=1.0):
@@ -194,9 +209,10 @@ def _checkpoint_arrays(carry, run):
     c = carry.cells
     arrays = {k: np.asarray(getattr(c, k)) for k in ("r", "n", "l", "alpha", "alive", "id", "parent", "t_birth")}
     arrays.update(grid_origin=run.grid.origin, grid_box=run.grid.box, grid_park=run.grid.park,
-                  grid_region=np.asarray(run.grid.region))
+                  grid_region=np.asarray(run.grid.region), grid_centre=run.grid.centre)
     attrs = {"t": float(carry.t), "next_id": int(carry.next_id), "n_removed": int(carry.n_removed),
-             "n_divisions": int(carry.n_divisions), "event_size": int(carry.events.div_t.shape[0])}
+             "n_divisions": int(carry.n_divisions), "event_size": int(carry.events.div_t.shape[0]),
+             "h": float(carry.h), "n_substeps": int(carry.n_substeps)}
     return arrays, attrs
 
 
@@ -253,18 +269,18 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
                              ("r", "n", "l", "alpha", "alive", "id", "parent", "t_birth")})
         carry = SimCarry(cells=cells, t=jnp.asarray(attrs["t"], dtype), next_id=jnp.int32(attrs["next_id"]),
                          n_removed=jnp.int32(attrs["n_removed"]), n_divisions=jnp.int32(attrs["n_divisions"]),
-                         slot_overflow=jnp.asarray(False),
-                         events=empty_events(int(attrs["event_size"]), dtype))
-        from .neighbors import NeighborGrid
+                         slot_overflow=jnp.asarray(False), max_move=jnp.asarray(0.0, dtype),
+                         events=empty_events(int(attrs["event_size"]), dtype),
+                         h=jnp.asarray(attrs.get("h", cfg.run.dt), dtype),
+                         n_substeps=jnp.int32(attrs.get("n_substeps", 0)), n_failed=jnp.int32(0))
+        from .neighbors import NeighborGrid, _neighbor_fns
 
         g = NeighborGrid.build(np.zeros((1, 2)), cells.capacity, run.cutoff, run.skin)
-        run.grid = dataclasses.replace(g, origin=arrays["grid_origin"], box=arrays["grid_box"],
-                                       park=arrays["grid_park"], region=float(arrays["grid_region"]))
-        from jax_md import partition, space
-
-        run.grid = dataclasses.replace(run.grid, fns=partition.neighbor_list(
-            space.free()[0], run.grid.box, r_cutoff=run.cutoff, dr_threshold=run.skin,
-            capacity_multiplier=1.5, format=partition.NeighborListFormat.OrderedSparse))
+        box = np.asarray(arrays["grid_box"], float)
+        run.grid = dataclasses.replace(g, origin=arrays["grid_origin"], box=box, park=arrays["grid_park"],
+                                       region=float(arrays["grid_region"]), centre=arrays["grid_centre"],
+                                       fns=_neighbor_fns(tuple(box.tolist()), run.cutoff, run.skin, 1.5))
+        run.centre = run.grid.centre
         run.allocate(carry)
 
     bar = tqdm(total=round(cfg.run.t_end / 3600, 4), unit="h", disable=not progress,
@@ -280,6 +296,7 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
             if k <= 0:
                 break
             start = dataclasses.replace(carry, slot_overflow=jnp.asarray(False),
+                                        max_move=jnp.zeros_like(carry.max_move),
                                         events=empty_events(carry.events.div_t.shape[0], dtype))
             while True:
                 new, nbrs = run.chunk(start, k)
@@ -303,6 +320,16 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
                 break
             if not _finite(new.cells, np.asarray(new.cells.alive)):
                 _locate_blowup(run, start, k, t0)
+            if new.n_failed is not None and int(new.n_failed) > int(start.n_failed):
+                raise StepTooLargeError(
+                    f"the adaptive scheme could not reach tol = {cfg.run.tol:g} R within "
+                    f"{run.opts.max_substeps} substeps of a step of dt = {dt:g} s between t = {t0:g} s "
+                    f"and {t0 + k * dt:g} s: reduce run.dt_s or loosen run.tol_R")
+            if float(new.max_move) > MAX_MOVE * R:
+                raise StepTooLargeError(
+                    f"a cell moved {float(new.max_move):.3g} μm in one step of dt = {dt:g} s between "
+                    f"t = {t0:g} s and {t0 + k * dt:g} s (more than {MAX_MOVE:g} R): the step is too large "
+                    "for the mechanics (or the cells overlap too much); reduce run.dt_s")
             carry, run.nbrs = new, nbrs
             cells = _cells_dict(carry.cells)
             last_cells = cells
@@ -334,6 +361,8 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
     summary = summarize_cells(last_cells, R)
     summary.update(t=float(carry.t), n_removed=int(carry.n_removed), n_divisions=int(carry.n_divisions),
                    capacity=int(carry.cells.capacity))
+    if cfg.run.scheme == "adaptive":
+        summary.update(substeps=int(carry.n_substeps), failed_steps=int(carry.n_failed))
     wall = time.perf_counter() - wall0
     summary["wall_time_s"] = wall
     return RunResult(path=str(out) if out else None, t=float(carry.t), cells=last_cells,

@@ -45,8 +45,8 @@ from .mobility import advance_orientation, friction_coefficients, implicit_displ
 from .state import CellState
 from .stiffness import contact_gn_blocks, surface_hessian_zn
 
-__all__ = ["Events", "StepOptions", "SimCarry", "mechanics_step", "colony_step",
-           "run_chunk", "simulate_dense", "empty_events", "detached", "alpha_for_ids"]
+__all__ = ["Events", "StepOptions", "SimCarry", "mechanics_step", "colony_step", "run_chunk",
+           "simulate_dense", "empty_events", "detached", "alpha_for_ids", "normal_by_id"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,7 +54,10 @@ class StepOptions:
     """Static choices of the stepper (hashable; a change recompiles)."""
 
     mode: str = "quasi3d"        # "quasi3d" removes detached cells, "full3d" keeps them
-    scheme: str = "semi_implicit"  # or "euler"
+    scheme: str = "semi_implicit"  # or "euler", or "adaptive"
+    tol: float = 1e-3              # "adaptive": local error tolerance, in units of R
+    max_substeps: int = 64         # "adaptive": substeps per step before giving up
+    division_angle_sd: float = 0.0  # s.d. (rad) of a random in-plane turn of each daughter
 
 
 @jax.tree_util.register_dataclass
@@ -100,13 +103,21 @@ class SimCarry:
     n_removed: Any    # int32: cells removed so far (quasi-3D)
     n_divisions: Any  # int32: divisions so far
     slot_overflow: Any  # bool: a division found no free slot in this chunk
+    max_move: Any     # largest single-step displacement of any cell in this chunk (μm)
     events: Events
+    h: Any = None     # "adaptive": current substep (s)
+    n_substeps: Any = None  # "adaptive": substeps taken (accepted + rejected) in this chunk
+    n_failed: Any = None    # "adaptive": steps that hit max_substeps (accuracy not reached)
+
+
+def normal_by_id(key, ids, dtype):
+    """One standard normal per id, a deterministic function of (key, id)."""
+    return jax.vmap(lambda i: jax.random.normal(jax.random.fold_in(key, i), (), dtype))(ids)
 
 
 def alpha_for_ids(key, ids, params):
     """Growth rate of each cell, a deterministic draw from N(⟨α⟩, sd²) keyed by id (1/s)."""
-    dtype = jnp.result_type(params.alpha_mean)
-    z = jax.vmap(lambda i: jax.random.normal(jax.random.fold_in(key, i), (), dtype))(ids)
+    z = normal_by_id(key, ids, jnp.result_type(params.alpha_mean))
     a = params.alpha_mean + params.alpha_sd * z
     return jnp.maximum(a, 1e-3 * params.alpha_mean)
 
@@ -137,7 +148,69 @@ def mechanics_step(cells: CellState, pairs, params, dt, scheme: str):
     live = alive[:, None]
     r = jnp.where(live, r + dr, r)
     n = jnp.where(live, advance_orientation(n, dn, 1.0), n)
-    return r, n
+    # largest displacement of any point of any cell: |Δr| + (ℓ/2)|Δn|
+    move = jnp.sqrt(jnp.sum(dr * dr, -1)) + 0.5 * l * jnp.sqrt(jnp.sum(dn * dn, -1))
+    return r, n, jnp.max(jnp.where(alive, move, 0.0))
+
+
+def _adaptive_mechanics(cells: CellState, pairs, params, dt, h, opts: StepOptions):
+    """Mechanics over dt by error-controlled substeps (step doubling, Richardson).
+
+    Each attempt of size h takes one semi-implicit step of h and two of h/2;
+    their difference estimates the local error of the (first-order) half-step
+    result, err = max over cells of |Δr| + (ℓ/2)|Δn|, in units of R.  If
+    err ≤ tol the attempt is accepted with the extrapolated, second-order
+    value 2·q_{h/2} − q_h; the next h is 0.9 h √(tol/err) (the error of the
+    extrapolation is not what is controlled, so this is conservative), capped
+    at 2h and at what is left of dt.  The authors of the seed used RKF45 with
+    an absolute tolerance of 1e-4 R, held to the explicit stability limit;
+    here the stiff per-cell modes are implicit, so h follows the accuracy.
+
+    Returns (r, n, move, h_next, n_attempts, failed).
+    """
+    R = params.R
+    tol = opts.tol
+    c0 = cells
+
+    def sub(c, step):
+        r, n, _ = mechanics_step(c, pairs, params, step, "semi_implicit")
+        return r, n
+
+    def cond(st):
+        r, n, t_done, h, k, move = st
+        return (t_done < dt * (1 - 1e-9)) & (k < opts.max_substeps)
+
+    def body(st):
+        r, n, t_done, h, k, move = st
+        h = jnp.minimum(h, dt - t_done)
+        c = c0.replace(r=r, n=n)
+        r1, n1 = sub(c, h)
+        rh, nh = sub(c, 0.5 * h)
+        r2, n2 = sub(c.replace(r=rh, n=nh), 0.5 * h)
+        err_cell = jnp.sqrt(jnp.sum((r2 - r1) ** 2, -1)) + 0.5 * c0.l * jnp.sqrt(jnp.sum((n2 - n1) ** 2, -1))
+        err = jnp.max(jnp.where(c0.alive, err_cell, 0.0)) / R
+        ok = err <= tol
+        r_new = 2.0 * r2 - r1
+        n_new = 2.0 * n2 - n1
+        n_new = n_new / jnp.linalg.norm(n_new, axis=-1, keepdims=True)
+        step_move = jnp.max(jnp.where(c0.alive, jnp.sqrt(jnp.sum((r_new - r) ** 2, -1))
+                                      + 0.5 * c0.l * jnp.sqrt(jnp.sum((n_new - n) ** 2, -1)), 0.0))
+        factor = jnp.clip(0.9 * jnp.sqrt(tol / jnp.maximum(err, 1e-30)), 0.2, 2.0)
+        r = jnp.where(ok, r_new, r)
+        n = jnp.where(ok, n_new, n)
+        t_done = jnp.where(ok, t_done + h, t_done)
+        move = jnp.where(ok, jnp.maximum(move, step_move), move)
+        return r, n, t_done, h * factor, k + 1, move
+
+    zero = jnp.zeros((), c0.r.dtype)
+    r, n, t_done, h, k, move = jax.lax.while_loop(
+        cond, body, (c0.r, c0.n, zero, jnp.minimum(h, dt), jnp.int32(0), zero))
+    return r, n, move, h, k, t_done < dt * (1 - 1e-9)
+
+
+def _turn_about_z(n, angle):
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    return jnp.stack([c * n[:, 0] - s * n[:, 1], s * n[:, 0] + c * n[:, 1], n[:, 2]], -1)
 
 
 def _scatter(arr, idx, val):
@@ -148,7 +221,12 @@ def colony_step(carry: SimCarry, pairs, params, dt, key, opts: StepOptions) -> S
     """One full step: mechanics, removal (quasi-3D), growth, division."""
     c = carry.cells
     N = c.capacity
-    r, n = mechanics_step(c, pairs, params, dt, opts.scheme)
+    if opts.scheme == "adaptive":
+        r, n, move, h, k, failed = _adaptive_mechanics(c, pairs, params, dt, carry.h, opts)
+        extra = dict(h=h, n_substeps=carry.n_substeps + k, n_failed=carry.n_failed + failed.astype(jnp.int32))
+    else:
+        r, n, move = mechanics_step(c, pairs, params, dt, opts.scheme)
+        extra = dict(h=carry.h, n_substeps=carry.n_substeps, n_failed=carry.n_failed)
     alive = c.alive
     t = carry.t + dt
     ev = carry.events
@@ -193,7 +271,13 @@ def colony_step(carry: SimCarry, pairs, params, dt, key, opts: StepOptions) -> S
     okc = ok[:, None]
     r_new = jnp.where(okc, r + off, r)
     r_new = _scatter(r_new, target, r - off)
-    n_new_arr = _scatter(n, target, n)
+    n_a, n_b = n, n
+    if opts.division_angle_sd > 0:
+        key_turn = jax.random.fold_in(key, 2**31 - 1)
+        turn = lambda v, ids: _turn_about_z(  # noqa: E731
+            v, opts.division_angle_sd * normal_by_id(key_turn, jnp.where(ok, ids, 0), n.dtype))
+        n_a, n_b = turn(n, id_a), turn(n, id_b)
+    n_new_arr = _scatter(jnp.where(okc, n_a, n), target, n_b)
     l_new = _scatter(jnp.where(ok, l_d, l), target, l_d)
     alpha = _scatter(jnp.where(ok, alpha_a, c.alpha), target, alpha_b)
     ids = _scatter(jnp.where(ok, id_a, c.id), target, id_b)
@@ -212,7 +296,8 @@ def colony_step(carry: SimCarry, pairs, params, dt, key, opts: StepOptions) -> S
     cells = CellState(r=r_new, n=n_new_arr, l=l_new, alpha=alpha, alive=alive_new, id=ids,
                       parent=parent, t_birth=t_birth)
     return SimCarry(cells=cells, t=t, next_id=carry.next_id + 2 * n_new, n_removed=n_removed,
-                    n_divisions=carry.n_divisions + n_new, slot_overflow=overflow, events=ev)
+                    n_divisions=carry.n_divisions + n_new, slot_overflow=overflow,
+                    max_move=jnp.maximum(carry.max_move, move), events=ev, **extra)
 
 
 @partial(jax.jit, static_argnames=("n_steps", "opts"))

@@ -36,15 +36,22 @@ from .surface import surface_energy
 __all__ = ["surface_hessian_zn", "contact_gn_blocks", "psd_2x2"]
 
 
+def _safe_sqrt(x):
+    ok = x > 0
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, x, 1.0)), 0.0)
+
+
 def psd_2x2(a, b, c):
-    """Positive part of the symmetric 2×2 [[a, b], [b, c]] (batched), as (a', b', c')."""
+    """Positive part of the symmetric 2×2 [[a, b], [b, c]] (batched), as (a', b', c').
+
+    Differentiable everywhere (safe square roots), also for a zero matrix."""
     tr = 0.5 * (a + c)
-    disc = jnp.sqrt(0.25 * (a - c) ** 2 + b * b)
+    disc = _safe_sqrt(0.25 * (a - c) ** 2 + b * b)
     l1, l2 = tr + disc, tr - disc  # l1 ≥ l2
     # eigenvector of l1: (b, l1 − a) or (l1 − c, b); pick the better conditioned
     v1x = jnp.where(a >= c, l1 - c, b)
     v1y = jnp.where(a >= c, b, l1 - a)
-    nv = jnp.sqrt(v1x * v1x + v1y * v1y)
+    nv = _safe_sqrt(v1x * v1x + v1y * v1y)
     ok = nv > 0
     v1x = jnp.where(ok, v1x / jnp.where(ok, nv, 1.0), 1.0)
     v1y = jnp.where(ok, v1y / jnp.where(ok, nv, 1.0), 0.0)
@@ -94,7 +101,7 @@ def contact_gn_blocks(r, n, l, alive, params, pairs):
         dist = jnp.sqrt(jnp.maximum(d @ d, 1e-30))
         e = d / dist
         delta = 2.0 * params.R - dist
-        w = jnp.where(delta > 0, 3.75 * params.E0 * jnp.sqrt(params.R) * jnp.sqrt(jnp.maximum(delta, 0.0)), 0.0)
+        w = 3.75 * params.E0 * jnp.sqrt(params.R) * _safe_sqrt(delta)  # φ''(δ), 0 if apart
         ui = jnp.concatenate([e, si * e])
         uj = jnp.concatenate([e, sj * e])
         return w * jnp.outer(ui, ui), w * jnp.outer(uj, uj)

@@ -88,7 +88,7 @@ def _contact_quadrature(z, n_z, l, R):
     direction = jnp.where(deeper_is_minus, 1.0, -1.0)  # from end 1 inward
 
     touching = d1 > 0
-    full = d2 >= 0
+    full = d2 > 0  # an end exactly at δ = 0 takes the partial branch (keeps ∂L_c/∂δ₂)
     d1_safe = jnp.where(touching, d1, 1.0)
     # partial contact: δ₁ − δ₂ > δ₁ > 0, so this division is safe.
     frac = jnp.where(full, 1.0, d1_safe / jnp.where(full, 1.0, d1_safe - d2))

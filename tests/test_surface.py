@@ -182,3 +182,23 @@ def test_detached_cell_feels_nothing(dtype):
     assert float(E_el[0]) == 0.0 and float(E_ad[0]) == 0.0
     g = jax.grad(lambda rr: jnp.sum(sum(surface_energy_terms(rr, n, l, p))))(r)
     assert np.all(np.asarray(g) == 0.0)
+
+
+def test_gradient_with_an_end_exactly_at_the_surface():
+    """An end exactly at δ = 0 (R = 0.5, z = 0.25, ℓ = 1, n_z = 0.5: δ(+ℓ/2) = 0 in exact
+    arithmetic).  The Θ term of S11 makes E_s kinked there (the contact length stops
+    changing once the whole segment is in contact), so the gradient must equal one
+    of the one-sided slopes — here the lifted-end (partial-contact) one, z → z + h."""
+    from biofilm_jax.params import Params
+
+    p = Params(R=0.5, l0=1.0, E0=300.0, E_surface=300.0, Sigma0=8.0, eta0=20.0, eta1=2e5,
+               alpha_mean=1e-4, alpha_sd=0.0)
+    n = jnp.array([[np.sqrt(0.75), 0.0, 0.5]])
+    l = jnp.array([1.0])
+    E = lambda z: float(jnp.sum(sum(surface_energy_terms(jnp.array([[0.0, 0.0, z]]), n, l, p))))  # noqa: E731
+    g = jax.grad(lambda z: jnp.sum(sum(surface_energy_terms(jnp.stack([0.0 * z, 0.0 * z, z])[None], n, l, p))))(
+        jnp.float64(0.25))
+    h = 1e-7
+    up, down = (E(0.25 + h) - E(0.25)) / h, (E(0.25) - E(0.25 - h)) / h
+    assert abs(up - down) > 1e-3 * abs(up)  # it is a kink
+    assert float(g) == pytest.approx(up, rel=1e-5)
