@@ -21,8 +21,8 @@ from biofilm_jax.run import StepTooLargeError, simulate
 from biofilm_jax.integrate import NonFiniteStateError
 
 
-def run(cfg, scheme, dt):
-    c = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, scheme=scheme, dt=dt))
+def run(cfg, scheme, dt, tol=1e-3):
+    c = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, scheme=scheme, dt=dt, tol=tol))
     simulate(c, None, progress=False)  # compile
     t = time.perf_counter()
     res = simulate(c, None, progress=False)
@@ -46,6 +46,7 @@ def main():
     ap.add_argument("--schemes", default="semi_implicit,euler")
     ap.add_argument("--dtype", default="float64")
     ap.add_argument("--angle-sd", type=float, default=0.05)
+    ap.add_argument("--adaptive", default="10:1e-3,10:3e-4", help="dt:tol pairs for the adaptive scheme")
     args = ap.parse_args()
     cfg = load_config(args.config, [f'model.mode="{args.mode}"', f"run.t_end_h={args.t_end_h}",
                                     f'run.dtype="{args.dtype}"', "run.frame_interval_min=30",
@@ -57,15 +58,18 @@ def main():
           f"vertical fraction {ref.summary['vertical_fraction']:.4f}")
     print(f"{'scheme':>14} {'dt/s':>6} {'cells':>6} {'matched':>7} {'rms dr/R':>10} {'max d|nz|':>9} "
           f"{'vert.frac':>9} {'wall/s':>7}")
-    for scheme in args.schemes.split(","):
-        for dt in dts:
+    cases = [(s, dt, None) for s in args.schemes.split(",") for dt in dts]
+    cases += [("adaptive", float(a.split(":")[0]), float(a.split(":")[1])) for a in args.adaptive.split(",") if a]
+    for scheme, dt, tol in cases:
+        if True:
             try:
-                res, wall = run(cfg, scheme, dt)
+                res, wall = run(cfg, scheme, dt, tol or 1e-3)
             except (NonFiniteStateError, StepTooLargeError) as e:
-                print(f"{scheme:>14} {dt:6g}  unstable: {str(e)[:60]}")
+                print(f"{scheme:>14} {dt:6g}  failed: {str(e)[:70]}")
                 continue
             m, rms, dnz = compare(res, ref, R)
-            print(f"{scheme:>14} {dt:6g} {res.summary['n_alive']:6d} {m:7d} {rms:10.2e} {dnz:9.2e} "
+            name = scheme if tol is None else f"adaptive {tol:g}"
+            print(f"{name:>14} {dt:6g} {res.summary['n_alive']:6d} {m:7d} {rms:10.2e} {dnz:9.2e} "
                   f"{res.summary['vertical_fraction']:9.4f} {wall:7.2f}")
 
 

@@ -11,8 +11,14 @@ Modules, one per piece of physics:
   energy     total energy S16, forces and torques by jax.grad
   mobility   friction from the dissipation S15, constrained velocities S17
   growth     exponential growth S2–S4 and division
-  integrate  overdamped stepping with |n| = 1, NaN/Inf guard
-  config     TOML configs with units → Params
+  integrate  overdamped stepping with |n| = 1, NaN/Inf guard (single cells)
+  stiffness  per-cell stiffness blocks for the semi-implicit step
+  colony     the jitted colony step (mechanics, removal, growth, division)
+  neighbors  jax-md neighbour lists with parked empty slots
+  stability  single-cell thresholds p_t, τ_t (S27–S42) from the same energy
+  continuum  the two-fluid continuum model (S43–S98)
+Host side: config (TOML with units), run (chunks, capacity growth, files),
+io (HDF5 run files), render (pictures, movies), bench, cli.
 """
 
 from .config import ConfigError, ModelConfig, load_config, parse_config, validate_params
@@ -43,3 +49,6 @@ from .state import CellState, make_state
 from .surface import area_moments, contact_integrals, surface_energy, surface_energy_terms
 
 __version__ = "0.1.0"
+from .colony import StepOptions, simulate_dense
+from .io import RunFile, RunWriter
+from .run import RunResult, StepTooLargeError, resume, simulate

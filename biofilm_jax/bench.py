@@ -48,7 +48,7 @@ def bench(sizes=(100, 1000, 5000), dtypes=("float32", "float64"), schemes=("semi
 
     from .config import parse_config
     from .run import _Run
-    from .simulate import SimCarry, empty_events
+    from .colony import SimCarry, empty_events
     from .state import make_state
 
     rows = []

@@ -160,7 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="also print the rows as JSON")
     p.set_defaults(func=_cmd_bench)
 
-    for name in ("stability_cli", "continuum_cli", "render_cli"):  # optional command groups
+    for name in ("stability_cli", "continuum_cli", "render_cli", "analysis_cli"):  # optional command groups
         try:
             mod = __import__(f"{__package__}.{name}", fromlist=["register"])
         except ImportError:

@@ -1,7 +1,7 @@
 """Host driver of a colony run: chunks, capacity growth, neighbour lists, files.
 
 `simulate` grows a colony from its founders to ``run.t_end`` in jitted chunks
-of one frame interval each (`simulate.run_chunk`).  Between chunks it
+of one frame interval each (`colony.run_chunk`).  Between chunks it
 
 * checks every overflow flag — cell slots, event buffers, the neighbour
   list — and, if one is set, grows that buffer (capacity ×2) and *redoes*
@@ -64,7 +64,7 @@ def initial_carry(cfg, dtype, capacity: int, key):
     import jax
     import jax.numpy as jnp
 
-    from .simulate import SimCarry, alpha_for_ids, empty_events
+    from .colony import SimCarry, alpha_for_ids, empty_events
     from .state import make_state
 
     p = cfg.params
@@ -119,7 +119,7 @@ class _Run:
     """State of one run on the host (buffers, grid, file)."""
 
     def __init__(self, cfg, dtype, key):
-        from .simulate import StepOptions
+        from .colony import StepOptions
 
         self.cfg, self.dtype, self.key = cfg, dtype, key
         self.params = cfg.params.astype(dtype)
@@ -157,7 +157,7 @@ class _Run:
         self.park = jnp.asarray(self.grid.park, self.dtype)
 
     def chunk(self, carry, n_steps):
-        from .simulate import run_chunk
+        from .colony import run_chunk
 
         import jax.numpy as jnp
 
@@ -239,7 +239,7 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
 
     from .config import config_to_dict
     from .io import RunWriter
-    from .simulate import SimCarry, empty_events
+    from .colony import SimCarry, empty_events
     from .state import CellState
 
     wall0 = time.perf_counter()

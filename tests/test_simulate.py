@@ -16,7 +16,7 @@ import pytest
 from biofilm_jax.config import parse_config
 from biofilm_jax.io import RunFile
 from biofilm_jax.run import StepTooLargeError, initial_carry, resume, simulate
-from biofilm_jax.simulate import StepOptions, simulate_dense
+from biofilm_jax.colony import StepOptions, simulate_dense
 
 
 def cfg_for(mode="quasi3d", **run):
