@@ -146,12 +146,13 @@ class _Run:
         nb = self.grid.allocate(c.r, c.alive)
         N = c.capacity
         occ = int(np.sum(np.asarray(nb.idx[0]) < N))
-        n_alive = max(1, int(np.sum(np.asarray(c.alive))))
-        # room for the pairs of a full capacity at the current pairs per cell
-        target = int(factor * max(1.5 * occ, 1.2 * occ / n_alive * N, 64))
-        if nb.max_occupancy < target:
-            extra = int(math.ceil((target - nb.max_occupancy) / N))
+        # room for the pairs to double, rounded up to a power of two so that a
+        # run re-allocates (and recompiles) only every doubling of the pairs
+        target = 1 << int(math.ceil(math.log2(max(64.0, factor * 2.0 * occ))))
+        if nb.max_occupancy != target:
+            extra = int(math.ceil(max(0, target - 1.5 * occ) / N))
             nb = self.grid.allocate(c.r, c.alive, extra_per_cell=extra)
+            nb = dataclasses.replace(nb, idx=_fit_pairs(nb.idx, target, N), max_occupancy=target)
         self.nbrs = nb
         self.origin = jnp.asarray(self.grid.origin, self.dtype)
         self.park = jnp.asarray(self.grid.park, self.dtype)
@@ -163,6 +164,16 @@ class _Run:
 
         return run_chunk(carry, self.nbrs, self.origin, self.park, self.params,
                          jnp.asarray(self.cfg.run.dt, self.dtype), self.key, n_steps, self.opts)
+
+
+def _fit_pairs(idx, size, N):
+    """Pad (with N) or cut a (2, M) pair list to exactly `size` columns."""
+    import jax.numpy as jnp
+
+    M = idx.shape[1]
+    if M >= size:
+        return idx[:, :size]
+    return jnp.concatenate([idx, jnp.full((2, size - M), N, idx.dtype)], axis=1)
 
 
 def _finite(cells, alive):
@@ -305,7 +316,7 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
                 E = start.events.div_t.shape[0]
                 if overflow:
                     cap = 2 * start.cells.capacity
-                    while cap < int(np.sum(np.asarray(start.cells.alive))) * 4:
+                    while cap < int(np.sum(np.asarray(start.cells.alive))) * 2:
                         cap *= 2
                     start = _grow_capacity(start, cap)
                     start = dataclasses.replace(start, events=empty_events(max(E, cap), dtype))
