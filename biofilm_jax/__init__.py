@@ -32,7 +32,7 @@ from .energy import (
     total_energy,
 )
 from .geometry import closest_parameters, segment_distance_vector
-from .growth import daughter_positions, grow_length, sample_alpha, time_to_length
+from .growth import alpha_for_ids, daughter_positions, grow_length, time_to_length
 from .integrate import NonFiniteStateError, check_finite, euler_step, rates, relax
 from .mobility import advance_orientation, friction_coefficients, velocities
 from .params import (

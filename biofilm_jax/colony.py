@@ -40,13 +40,13 @@ import jax
 import jax.numpy as jnp
 
 from .energy import all_pairs, generalized_forces
-from .growth import grow_length
+from .growth import alpha_for_ids, daughter_positions, grow_length, normal_by_id
 from .mobility import advance_orientation, friction_coefficients, implicit_displacements, velocities
 from .state import CellState
 from .stiffness import contact_gn_blocks, surface_hessian_zn
 
 __all__ = ["Events", "StepOptions", "SimCarry", "mechanics_step", "colony_step", "run_chunk",
-           "simulate_dense", "empty_events", "detached", "alpha_for_ids", "normal_by_id"]
+           "simulate_dense", "empty_events", "detached"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,18 +108,6 @@ class SimCarry:
     h: Any = None     # "adaptive": current substep (s)
     n_substeps: Any = None  # "adaptive": substeps taken (accepted + rejected) in this chunk
     n_failed: Any = None    # "adaptive": steps that hit max_substeps (accuracy not reached)
-
-
-def normal_by_id(key, ids, dtype):
-    """One standard normal per id, a deterministic function of (key, id)."""
-    return jax.vmap(lambda i: jax.random.normal(jax.random.fold_in(key, i), (), dtype))(ids)
-
-
-def alpha_for_ids(key, ids, params):
-    """Growth rate of each cell, a deterministic draw from N(⟨α⟩, sd²) keyed by id (1/s)."""
-    z = normal_by_id(key, ids, jnp.result_type(params.alpha_mean))
-    a = params.alpha_mean + params.alpha_sd * z
-    return jnp.maximum(a, 1e-3 * params.alpha_mean)
 
 
 def detached(r, n, l, R):
@@ -261,7 +249,7 @@ def colony_step(carry: SimCarry, pairs, params, dt, key, opts: StepOptions) -> S
     overflow = carry.slot_overflow | jnp.any(dividing & ~ok)
     target = jnp.where(ok, free_slots[jnp.clip(rank, 0, N - 1)], N)
     l_d = 0.5 * (l - 2.0 * params.R)
-    off = (params.R + 0.5 * l_d)[:, None] * n
+    r_plus, r_minus = daughter_positions(r, n, l_d, params.R)
     id_a = carry.next_id + 2 * rank
     id_b = id_a + 1
     n_new = jnp.sum(ok, dtype=jnp.int32)
@@ -269,8 +257,8 @@ def colony_step(carry: SimCarry, pairs, params, dt, key, opts: StepOptions) -> S
     alpha_b = alpha_for_ids(key, jnp.where(ok, id_b, 0), params)
 
     okc = ok[:, None]
-    r_new = jnp.where(okc, r + off, r)
-    r_new = _scatter(r_new, target, r - off)
+    r_new = jnp.where(okc, r_plus, r)
+    r_new = _scatter(r_new, target, r_minus)
     n_a, n_b = n, n
     if opts.division_angle_sd > 0:
         key_turn = jax.random.fold_in(key, 2**31 - 1)

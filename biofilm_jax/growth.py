@@ -16,7 +16,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-__all__ = ["grow_length", "time_to_length", "daughter_positions", "sample_alpha"]
+__all__ = ["grow_length", "time_to_length", "daughter_positions", "normal_by_id", "alpha_for_ids"]
 
 
 def grow_length(l, alpha, dt, R):
@@ -37,17 +37,27 @@ def time_to_length(l_from, l_to, alpha, R):
 def daughter_positions(r, n, l0, R):
     """Centres of the two daughters, r ± (R + ℓ0/2) n (seed, after S4).
 
-    Shapes: r, n (..., 3); ℓ0, R scalars (μm); returns (r_plus, r_minus).
+    Shapes: r, n (..., 3); ℓ0 a scalar or (...,) per cell, R scalar (μm);
+    returns (r_plus, r_minus).
     """
-    off = (R + 0.5 * l0) * n
+    off = jnp.expand_dims(R + 0.5 * l0, -1) * n
     return r + off, r - off
 
 
-def sample_alpha(key, shape, alpha_mean, alpha_sd):
-    """Growth rates drawn at birth from the Gaussian N(⟨α⟩, sd²) (1/s).
+def normal_by_id(key, ids, dtype):
+    """One standard normal per id, a deterministic function of (key, id).
 
-    The Gaussian is truncated at a small positive floor (10⁻³⟨α⟩, a 5σ
-    event at the default sd = 0.2⟨α⟩) so that no cell shrinks or freezes.
+    Keying draws by cell id (not by slot or step) makes a run independent of
+    its capacity and of how it was chunked or resumed."""
+    return jax.vmap(lambda i: jax.random.normal(jax.random.fold_in(key, i), (), dtype))(ids)
+
+
+def alpha_for_ids(key, ids, params):
+    """Growth rates drawn at birth from N(⟨α⟩, sd²), keyed by cell id (1/s).
+
+    The Gaussian is floored at 10⁻³⟨α⟩ (a 5σ event at the default
+    sd = 0.2⟨α⟩) so that no cell shrinks or freezes.
     """
-    a = alpha_mean + alpha_sd * jax.random.normal(key, shape, dtype=jnp.result_type(alpha_mean))
-    return jnp.maximum(a, 1e-3 * alpha_mean)
+    z = normal_by_id(key, ids, jnp.result_type(params.alpha_mean))
+    a = params.alpha_mean + params.alpha_sd * z
+    return jnp.maximum(a, 1e-3 * params.alpha_mean)

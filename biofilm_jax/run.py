@@ -64,7 +64,8 @@ def initial_carry(cfg, dtype, capacity: int, key):
     import jax
     import jax.numpy as jnp
 
-    from .colony import SimCarry, alpha_for_ids, empty_events
+    from .colony import SimCarry, empty_events
+    from .growth import alpha_for_ids
     from .state import make_state
 
     p = cfg.params
@@ -125,7 +126,10 @@ class _Run:
         self.params = cfg.params.astype(dtype)
         self.opts = StepOptions(mode=cfg.mode, scheme=cfg.run.scheme, tol=float(cfg.run.tol),
                                 division_angle_sd=float(cfg.run.division_angle_sd))
-        self.cutoff = 2.0 * float(cfg.params.R) + float(cfg.params.l_div) * 1.02
+        from .neighbors import contact_cutoff
+
+        # 2% above ℓ_div: a step may carry a cell slightly past it before it divides
+        self.cutoff = contact_cutoff(float(cfg.params.R), 1.02 * float(cfg.params.l_div))
         self.skin = cfg.run.skin
 
     def regrid(self, carry):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from biofilm_jax.energy import pair_overlap
-from biofilm_jax.growth import daughter_positions, grow_length, sample_alpha, time_to_length
+from biofilm_jax.growth import alpha_for_ids, daughter_positions, grow_length, time_to_length
 from biofilm_jax.params import alpha_from_t_double, default_params, t_double_from_alpha
 
 from conftest import rtol_for
@@ -61,7 +61,9 @@ def test_daughters_touch_but_do_not_overlap(n, dtype):
 
 
 def test_alpha_sampling_statistics():
-    a = sample_alpha(jax.random.PRNGKey(0), (200_000,), jnp.float64(1.0), jnp.float64(0.2))
+    p = default_params("full3d", dtype=jnp.float64).replace(alpha_mean=jnp.float64(1.0),
+                                                              alpha_sd=jnp.float64(0.2))
+    a = alpha_for_ids(jax.random.PRNGKey(0), jnp.arange(200_000), p)
     assert float(a.mean()) == pytest.approx(1.0, abs=3 * 0.2 / math.sqrt(2e5) * 2)
     assert float(a.std()) == pytest.approx(0.2, rel=0.01)
     assert float(a.min()) > 0
