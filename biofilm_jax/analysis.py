@@ -93,7 +93,7 @@ REORIENT_NZ = 0.25
 ONSET_FRACTION = 0.05
 #: largest frame interval (s) at which reorientation events are resolved (see
 #: `check_frame_interval`; measured in docs/analysis.md)
-MAX_EVENT_FRAME_INTERVAL = 60.0
+MAX_EVENT_FRAME_INTERVAL = 30.0
 #: randomly rotated copies in the null model (Supplementary Fig. 8 text)
 N_NULL_COPIES = 10
 
@@ -593,8 +593,11 @@ def check_frame_interval(times, max_interval: float = MAX_EVENT_FRAME_INTERVAL, 
     builds up over minutes and collapses within about a minute once the cell tips
     (Supplementary Fig. 5), and the facilitation time t_f of the avalanches is a few
     minutes (Supplementary Fig. 8).  Frames must resolve both: the interval must be
-    ≤ ``max_interval`` (default 60 s; measured in docs/analysis.md by subsampling a
-    30-s-framed run).
+    ≤ ``max_interval`` (default 30 s).  Measured (docs/analysis.md) by subsampling a
+    run with 10-s frames: at 30 s, 89 % of the events are found, t_r within 20 s and
+    p_r within 4 % for 90 % of them, and t_f is unchanged; at 60 s only 71 % of the
+    events are found (cells that tip within a frame of their birth are missed) and t_f
+    comes out 50 % longer; at 5 min, 29 % and 3×.
 
     Returns:
       the warning message, or None if the largest interval is fine.
@@ -732,41 +735,49 @@ def joint_radial_distribution(dr, dt, r_edges, t_edges) -> np.ndarray:
     return H / (n * area) / rmid[:, None]
 
 
-def facilitation_time(dr, dt, dr_null, dt_null, l_f, t_edges) -> float:
-    """Facilitation time t_f (s): the decay time of the correlation peak of
-    P(Δr, Δt)/Δr after its maximum (Supplementary Figs. 8, 9 text), measured.
+def facilitation_time(dr, dt, dr_null, dt_null, l_f, *, resolution: float = 0.0,
+                      t_window: float = 3600.0) -> float:
+    """Facilitation time t_f (s): the extent in Δt of the correlation peak of
+    P(Δr, Δt)/Δr (Supplementary Figs. 8, 9 text), measured against the null model.
 
-    The excess over the null model of the pairs closer than ℓ_f,
-    X(Δt) = P(Δr < ℓ_f, Δt) − P_null(Δr < ℓ_f, Δt) (each normalised by its own number
-    of pairs), is taken per Δt bin; t_f is the Δt, beyond the peak of X, at which X
-    first falls to X_peak / e (linear interpolation between bin centres).  NaN when
-    there is no positive excess (no cooperativity to measure); when X stays above
-    X_peak/e up to the last bin, the last bin centre is returned.
+    For the pairs closer than ℓ_f, the cumulative excess over the null model (rescaled
+    to the same number of pairs),
+
+        C(T) = #{obs: Δt ≤ T} − w · #{null: Δt ≤ T},   w = pairs_obs / pairs_null,
+
+    grows while the events are more correlated than the null model and levels off (or
+    falls: after a burst, a region has fewer events than chance) once the peak has
+    decayed.  t_f is the first lag T* at which C reaches (1 − 1/e) of its maximum —
+    for an excess ∝ exp(−Δt/τ) that is τ, the decay time — plus half the time
+    resolution (the frame interval), so that "Δt < t_f" includes the lag T* itself.
+    Lags are the observed Δt values below ``t_window``.  No Δt bins: in the runs here
+    the excess sits mostly at Δt = 0 (neighbours whose mutual force peaks in the same
+    frame), and a binned decay gives about one bin, whatever the bin.
 
     Args:
       dr, dt: observed pair separations (μm, s); dr_null, dt_null: the null model's;
-      l_f: the spatial cutoff, the division length (μm); t_edges: (K+1,) Δt bins (s).
+      l_f: the spatial cutoff, the division length (μm);
+      resolution: the frame interval (s); t_window: largest lag considered (s).
+    Returns:
+      t_f in s; NaN when no lag has a positive cumulative excess.
     """
-    t_edges = np.asarray(t_edges, float)
-    tm = 0.5 * (t_edges[1:] + t_edges[:-1])
-
-    def prof(a, b):
-        h = np.histogram(np.asarray(b)[np.asarray(a) < l_f], bins=t_edges)[0]
-        return h / max(len(a), 1)
-
-    X = prof(dr, dt) - prof(dr_null, dt_null)
-    if not len(X) or X.max() <= 0:
+    dr, dt = np.asarray(dr, float), np.asarray(dt, float)
+    drn, dtn = np.asarray(dr_null, float), np.asarray(dt_null, float)
+    if not len(dr) or not len(drn):
         return float("nan")
-    kp = int(np.argmax(X))
-    target = X[kp] / math.e
-    below = np.nonzero(X[kp:] <= target)[0]
-    if not len(below):
-        return float(tm[-1])
-    k = kp + below[0]
-    if k == kp:
-        return float(tm[kp])
-    x0, x1 = X[k - 1], X[k]
-    return float(tm[k - 1] + (x0 - target) / (x0 - x1) * (tm[k] - tm[k - 1]))
+    w = len(dr) / len(drn)
+    o = np.sort(dt[(dr < l_f) & (dt < t_window)])
+    nn = np.sort(dtn[(drn < l_f) & (dtn < t_window)])
+    if not len(o):
+        return float("nan")
+    lags = np.unique(o)
+    eps = 1e-6 * max(resolution, 1.0)
+    C = np.searchsorted(o, lags + eps, side="right") - w * np.searchsorted(nn, lags + eps, side="right")
+    cmax = C.max()
+    if cmax <= 0:
+        return float("nan")
+    k = int(np.argmax(C >= (1.0 - 1.0 / math.e) * cmax))
+    return float(lags[k] + 0.5 * resolution)
 
 
 def avalanches(xy, t, l_f: float, t_f: float):
@@ -844,7 +855,7 @@ def exponential_scale(sizes) -> float:
 
 def avalanche_analysis(events: dict, centre, l_f: float, *, t_f=None, dr_bin: float = None,
                        dt_bin: float = None, r_max: float = None, t_max: float = None,
-                       n_copies: int = N_NULL_COPIES, seed: int = 0) -> dict:
+                       resolution: float = 0.0, n_copies: int = N_NULL_COPIES, seed: int = 0) -> dict:
     """Supplementary Figs. 8–9 for a set of reorientation events.
 
     Args:
@@ -852,11 +863,12 @@ def avalanche_analysis(events: dict, centre, l_f: float, *, t_f=None, dr_bin: fl
       centre: (2,) colony centre (μm), the rotation axis of the null model.
       l_f: spatial link cutoff, the division length ℓ_div (μm).
       t_f: temporal cutoff (s); default measured by `facilitation_time`; when that is
-        NaN (no excess correlation), the smallest Δt bin width is used and
-        ``t_f_measured`` is False.
-      dr_bin, dt_bin: bins of the joint distribution (default ℓ_f/2 and the median frame
-        spacing of the events' times, at least 60 s); r_max, t_max: extents (default
-        8 ℓ_f and 40 Δt bins).
+        NaN (no excess correlation), one Δt bin is used and ``t_f_measured`` is False.
+      resolution: time resolution of the events (s), the frame interval (default 0:
+        continuous times).
+      dr_bin, dt_bin: bins of the joint distribution (default ℓ_f/2 and the smallest
+        spacing of the events' distinct times — the frame interval —, at least 10 s);
+        r_max, t_max: extents (default 8 ℓ_f and 40 Δt bins, at least 2 h).
     Returns:
       dict: ``r_edges``, ``t_edges``, ``P`` and ``P_null`` (Kr, Kt) P(Δr,Δt)/Δr,
       ``t_f`` (s), ``t_f_measured`` bool, ``l_f``, ``sizes`` (C,), ``null_sizes``,
@@ -868,10 +880,10 @@ def avalanche_analysis(events: dict, centre, l_f: float, *, t_f=None, dr_bin: fl
     E = len(t)
     if dt_bin is None:
         ut = np.unique(t)
-        dt_bin = max(60.0, float(np.median(np.diff(ut)))) if len(ut) > 1 else 60.0
+        dt_bin = max(10.0, float(np.min(np.diff(ut)))) if len(ut) > 1 else 60.0
     dr_bin = 0.5 * l_f if dr_bin is None else dr_bin
     r_max = 8.0 * l_f if r_max is None else r_max
-    t_max = 40 * dt_bin if t_max is None else t_max
+    t_max = max(40 * dt_bin, 7200.0) if t_max is None else t_max
     r_edges = np.arange(0.0, r_max + 0.5 * dr_bin, dr_bin)
     t_edges = np.arange(0.0, t_max + 0.5 * dt_bin, dt_bin)
     dr, dt = pair_separations(xy, t)
@@ -880,7 +892,7 @@ def avalanche_analysis(events: dict, centre, l_f: float, *, t_f=None, dr_bin: fl
     Pn = joint_radial_distribution(drn, dtn, r_edges, t_edges)
     measured = t_f is None
     if t_f is None:
-        t_f = facilitation_time(dr, dt, drn, dtn, l_f, t_edges)
+        t_f = facilitation_time(dr, dt, drn, dtn, l_f, resolution=resolution)
         if not np.isfinite(t_f):
             t_f, measured = float(dt_bin), False
     labels, sizes = avalanches(xy, t, l_f, t_f)
@@ -1056,7 +1068,8 @@ def analyze_run(path, *, forces: bool = True, fit_window=None, dr: float = 2.0,
     events = reorientation_events(table)
     aval = None
     if forces and len(events["t_r"]):
-        aval = avalanche_analysis(events, centres[-1], l_div, t_f=t_f, seed=seed)
+        aval = avalanche_analysis(events, centres[-1], l_div, t_f=t_f, seed=seed,
+                                  dt_bin=max(10.0, frame_interval), resolution=frame_interval)
     return RunAnalysis(
         path=str(path), config=rf.config, R=R, l_div=l_div, n_founders=n_founders, t=t,
         n_alive=np.asarray(rf.counts)[ks], n_removed=np.asarray(rf.n_removed)[ks],

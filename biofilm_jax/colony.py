@@ -56,7 +56,7 @@ class StepOptions:
     mode: str = "quasi3d"        # "quasi3d" removes detached cells, "full3d" keeps them
     scheme: str = "semi_implicit"  # or "euler", or "adaptive"
     tol: float = 1e-3              # "adaptive": local error tolerance, in units of R
-    max_substeps: int = 64         # "adaptive": substeps per step before giving up
+    max_substeps: int = 1000       # "adaptive": substeps per step before giving up
     division_angle_sd: float = 0.0  # s.d. (rad) of a random in-plane turn of each daughter
 
 

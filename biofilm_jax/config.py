@@ -89,6 +89,8 @@ class RunConfig:
       capacity: initial number of cell slots (0: automatic, grows as needed).
       skin: neighbour-list skin (μm).
       tol: "adaptive" scheme: local error tolerance per substep, in units of R.
+      max_substeps: "adaptive" scheme: substeps allowed per step before the
+        run stops (a tip-over can need substeps of ~0.01 s).
       division_angle_sd: s.d. (rad) of a random in-plane turn given to each
         daughter at birth.  0 is the seed's literal rule (daughters keep n
         exactly); but then a colony grown from one cell is a perfectly
@@ -108,6 +110,7 @@ class RunConfig:
     skin: float = 1.0
     division_angle_sd: float = 0.05
     tol: float = 1e-3
+    max_substeps: int = 1000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -132,6 +135,7 @@ _RUN_KEYS = {  # key → (field, factor, kind)
     "skin_um": ("skin", 1.0, "pos"),
     "division_angle_sd_rad": ("division_angle_sd", 1.0, "nonneg"),
     "tol_R": ("tol", 1.0, "pos"),
+    "max_substeps": ("max_substeps", 1, "posint"),
     "scheme": ("scheme", None, SCHEMES), "dtype": ("dtype", None, ("float64", "float32")),
 }
 _INIT_KEYS = {"n_cells": ("n_cells", 1, "posint"), "spacing_um": ("spacing", 1.0, "pos")}

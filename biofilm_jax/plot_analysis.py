@@ -50,13 +50,14 @@ _BLUE, _RED = "#2f6fd8", "#d8312f"
 
 
 def _plt():
+    """pyplot; the Agg backend unless pyplot is already in use (a notebook's inline
+    backend, a GUI) or MPLBACKEND chooses one."""
+    import sys
+
     import matplotlib
 
-    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
-        try:
-            matplotlib.use("Agg")
-        except Exception:  # pragma: no cover - a GUI backend already in use
-            pass
+    if "matplotlib.pyplot" not in sys.modules and not os.environ.get("MPLBACKEND"):
+        matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     return plt

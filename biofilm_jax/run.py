@@ -125,6 +125,7 @@ class _Run:
         self.cfg, self.dtype, self.key = cfg, dtype, key
         self.params = cfg.params.astype(dtype)
         self.opts = StepOptions(mode=cfg.mode, scheme=cfg.run.scheme, tol=float(cfg.run.tol),
+                                max_substeps=int(cfg.run.max_substeps),
                                 division_angle_sd=float(cfg.run.division_angle_sd))
         from .neighbors import contact_cutoff
 

@@ -322,5 +322,6 @@ def test_clustered_pattern_exceeds_null_and_t_f_is_measured(rng):
     a = A.avalanche_analysis({"r": np.column_stack([xy, np.zeros(len(t))]), "t_r": t},
                              np.zeros(2), 3.6, dt_bin=30.0)
     assert a["P"][0, 0] > 5 * a["P_null"][0, 0]
-    assert a["t_f_measured"] and 20.0 < a["t_f"] < 150.0
-    assert a["mean_size"] > 3.0 and a["null_mean_size"] < 1.5
+    # Δt within a burst is triangular on [0, 120 s]: 1 − 1/e of it lies below 47 s
+    assert a["t_f_measured"] and 25.0 < a["t_f"] < 80.0
+    assert a["mean_size"] > 2.0 and a["null_mean_size"] < 1.5
