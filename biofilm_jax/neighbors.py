@@ -16,7 +16,8 @@ jit-able: the host allocates (`NeighborGrid.allocate`), the jitted stepper
 calls ``update``, and the host checks ``did_buffer_overflow`` between chunks
 and re-allocates.  The cell list wraps positions periodically, so a cell
 that wanders outside the box is still found (the free-space metric filters
-the candidates); the host re-centres the box when the colony outgrows it.
+the candidates); the box is sized by the capacity around a centre fixed for
+the whole run, and the host enlarges it when the colony outgrows it.
 """
 
 from __future__ import annotations
