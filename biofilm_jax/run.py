@@ -270,7 +270,7 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
 
     if resume_from is None:
         m = cfg.init.n_cells
-        capacity = cfg.run.capacity or max(16, 1 << int(math.ceil(math.log2(2 * m))))
+        capacity = cfg.run.capacity or max(64, 1 << int(math.ceil(math.log2(2 * m))))
         carry = initial_carry(cfg, dtype, capacity, key)
         run.regrid(carry)
         frame0 = 0
@@ -320,9 +320,11 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
                     (new.slot_overflow, new.events.n_div, new.events.n_rem, nbrs.did_buffer_overflow))
                 E = start.events.div_t.shape[0]
                 if overflow:
-                    cap = 2 * start.cells.capacity
+                    # ×4 while small (each new capacity costs a compile), ×2 from 1,024 slots
+                    grow = lambda c: 4 * c if c < 1024 else 2 * c  # noqa: E731
+                    cap = grow(start.cells.capacity)
                     while cap < int(np.sum(np.asarray(start.cells.alive))) * 2:
-                        cap *= 2
+                        cap = grow(cap)
                     start = _grow_capacity(start, cap)
                     start = dataclasses.replace(start, events=empty_events(max(E, cap), dtype))
                     run.regrid(start)
