@@ -145,10 +145,9 @@ def _parse_table(table, keys, cls, where):
     vals = {}
     for key, value in table.items():
         if key not in keys:
-            stem = key.split("_")[0]
-            hint = [k for k in keys if k.startswith(stem)]
-            if hint and key not in keys and any(k.startswith(key + "_") for k in keys):
-                raise ConfigError(f"{where}.{key} = {value!r} has no unit: write one of {', '.join(hint)}")
+            with_unit = [k for k in keys if k.startswith(key + "_")]
+            if with_unit:
+                raise ConfigError(f"{where}.{key} = {value!r} has no unit: write one of {', '.join(with_unit)}")
             raise ConfigError(f"{where}.{key}: unknown key; allowed keys: {', '.join(sorted(keys))}")
         field, factor, kind = keys[key]
         if isinstance(kind, tuple):

@@ -111,6 +111,20 @@ class NeighborGrid:
         return NeighborGrid(cutoff=cutoff, skin=skin, origin=origin, box=box, park=park, fns=fns,
                             region=half, centre=centre)
 
+    def to_arrays(self) -> dict:
+        """The layout as arrays, for a checkpoint (see `restore`)."""
+        return {"grid_origin": self.origin, "grid_box": self.box, "grid_park": self.park,
+                "grid_region": np.asarray(self.region), "grid_centre": self.centre}
+
+    @staticmethod
+    def restore(arrays: dict, cutoff: float, skin: float, capacity_multiplier: float = 1.5) -> "NeighborGrid":
+        """The layout saved by `to_arrays` (so a resumed run finds the same pairs, in order)."""
+        box = np.asarray(arrays["grid_box"], float)
+        return NeighborGrid(cutoff=cutoff, skin=skin, origin=np.asarray(arrays["grid_origin"]), box=box,
+                            park=np.asarray(arrays["grid_park"]),
+                            fns=_neighbor_fns(tuple(box.tolist()), cutoff, skin, capacity_multiplier),
+                            region=float(arrays["grid_region"]), centre=np.asarray(arrays["grid_centre"]))
+
     def positions(self, r, alive):
         """(capacity, 2) positions fed to jax-md: live cells in the box, empty slots parked.
 

@@ -186,22 +186,23 @@ def _finite(cells, alive):
 
 
 def _locate_blowup(run, carry0, n_steps, t0):
-    """Replay a chunk one step at a time; raise at the first non-finite state."""
-    from .integrate import NonFiniteStateError, check_finite
+    """Replay a chunk one step at a time; raise at the first non-finite state,
+    naming the time, the quantity and the cell by its id."""
+    from .integrate import NonFiniteStateError, _first_nonfinite
 
     carry = carry0
     for i in range(n_steps):
         new, _ = run.chunk(carry, 1)
         alive = np.asarray(carry.cells.alive)
-        if not _finite(new.cells, alive):
-            ids = np.asarray(carry.cells.id)
-            fields = {k: np.asarray(getattr(new.cells, k))[alive] for k in ("r", "n", "l")}
-            try:
-                check_finite(t0 + (i + 1) * run.cfg.run.dt, **fields)
-            except NonFiniteStateError as e:
-                bad = [j for j in range(alive.sum())
-                       if not all(np.all(np.isfinite(fields[k][j])) for k in fields)]
-                raise NonFiniteStateError(f"{e} [cell id {int(ids[alive][bad[0]])}]") from None
+        found = _first_nonfinite({k: np.asarray(getattr(new.cells, k))[alive] for k in ("r", "n", "l")})
+        if found is not None:
+            name, comp, cells, value = found
+            ids = np.asarray(carry.cells.id)[alive][cells]
+            raise NonFiniteStateError(
+                f"non-finite {name}{comp} = {value} of cell id {int(ids[0])}"
+                f"{f' (and {len(ids) - 1} more)' if len(ids) > 1 else ''} at "
+                f"t = {t0 + (i + 1) * run.cfg.run.dt:.6g} s: the step is probably too large for the "
+                "stiffest mode, or cells overlap too much")
         carry = new
     raise NonFiniteStateError(f"non-finite state in the chunk starting at t = {t0:g} s")
 
@@ -224,8 +225,7 @@ def _events_dicts(ev):
 def _checkpoint_arrays(carry, run):
     c = carry.cells
     arrays = {k: np.asarray(getattr(c, k)) for k in ("r", "n", "l", "alpha", "alive", "id", "parent", "t_birth")}
-    arrays.update(grid_origin=run.grid.origin, grid_box=run.grid.box, grid_park=run.grid.park,
-                  grid_region=np.asarray(run.grid.region), grid_centre=run.grid.centre)
+    arrays.update(run.grid.to_arrays())
     attrs = {"t": float(carry.t), "next_id": int(carry.next_id), "n_removed": int(carry.n_removed),
              "n_divisions": int(carry.n_divisions), "event_size": int(carry.events.div_t.shape[0]),
              "h": float(carry.h), "n_substeps": int(carry.n_substeps)}
@@ -289,13 +289,9 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
                          events=empty_events(int(attrs["event_size"]), dtype),
                          h=jnp.asarray(attrs.get("h", cfg.run.dt), dtype),
                          n_substeps=jnp.int32(attrs.get("n_substeps", 0)), n_failed=jnp.int32(0))
-        from .neighbors import NeighborGrid, _neighbor_fns
+        from .neighbors import NeighborGrid
 
-        g = NeighborGrid.build(np.zeros((1, 2)), cells.capacity, run.cutoff, run.skin)
-        box = np.asarray(arrays["grid_box"], float)
-        run.grid = dataclasses.replace(g, origin=arrays["grid_origin"], box=box, park=arrays["grid_park"],
-                                       region=float(arrays["grid_region"]), centre=arrays["grid_centre"],
-                                       fns=_neighbor_fns(tuple(box.tolist()), run.cutoff, run.skin, 1.5))
+        run.grid = NeighborGrid.restore(arrays, run.cutoff, run.skin)
         run.centre = run.grid.centre
         run.allocate(carry)
 

@@ -1,7 +1,6 @@
 """Tests of the analyses of a run (biofilm_jax.analysis, analysis_cli, plot_analysis)
 on synthetic frames with known answers."""
 
-import argparse
 import json
 import math
 import os
@@ -10,8 +9,8 @@ import warnings
 import numpy as np
 import pytest
 
+from biofilm_jax.cli import main as cli_main  # noqa: E402
 from biofilm_jax import analysis as A
-from biofilm_jax import analysis_cli
 from biofilm_jax.io import RunWriter
 from biofilm_jax.params import default_params
 
@@ -37,12 +36,6 @@ def _write_run(path, frames, times, config=None, n_div=None):
     return str(path)
 
 
-def _cli(argv):
-    p = argparse.ArgumentParser(prog="biofilm-jax")
-    s = p.add_subparsers()
-    analysis_cli.register(s)
-    a = p.parse_args(argv)
-    return a.func(a)
 
 
 def _ring(centre, radius, count, z=None, vertical=True, l=1.0):
@@ -234,14 +227,14 @@ def test_coarse_frames_warn(tmp_path):
         A.check_frame_interval([0, 300, 600])
     frames, _, _, _ = _planted_event_frames()
     path = _write_run(tmp_path / "coarse.h5", frames, 300.0 * np.arange(len(frames)))
-    assert _cli([ "analyze", path, "--json"]) == 0
+    assert cli_main([ "analyze", path, "--json"]) == 0
 
 
 def test_cli_json_keys_and_plots(tmp_path, capsys):
     frames, times, _, _ = _planted_event_frames(dt=300.0)
     path = _write_run(tmp_path / "run.h5", frames, times, n_div=[0] * 2 + [1] * 8)
     out = tmp_path / "plots"
-    assert _cli(["analyze", path, "--json", "--plots", str(out)]) == 0
+    assert cli_main(["analyze", path, "--json", "--plots", str(out)]) == 0
     cap = capsys.readouterr()
     s = json.loads(cap.out)
     for key in ("t", "n_alive", "n_removed", "n_born", "n_surface", "vertical_fraction",
@@ -258,12 +251,12 @@ def test_cli_json_keys_and_plots(tmp_path, capsys):
     assert sorted(os.listdir(out)) == sorted(FIGURES)
     assert all(os.path.getsize(out / f) > 5000 for f in FIGURES)
     # text summary; errors
-    assert _cli(["analyze", path, "--no-forces"]) == 0
+    assert cli_main(["analyze", path, "--no-forces"]) == 0
     assert "expansion speed" in capsys.readouterr().out
-    assert _cli(["analyze", str(tmp_path / "missing.h5")]) == 2
-    assert _cli(["analyze", path, "--fit-window-h", "3,1"]) == 2
+    assert cli_main(["analyze", str(tmp_path / "missing.h5")]) == 2
+    assert cli_main(["analyze", path, "--fit-window-h", "3,1"]) == 2
     (tmp_path / "bad.h5").write_text("not hdf5")
-    assert _cli(["analyze", str(tmp_path / "bad.h5")]) == 2
+    assert cli_main(["analyze", str(tmp_path / "bad.h5")]) == 2
 
 
 # -- avalanches ------------------------------------------------------------------------

@@ -1,6 +1,5 @@
 """Tests of the pictures and movies of a run (biofilm_jax.render, biofilm_jax.render_cli)."""
 
-import argparse
 
 import numpy as np
 import pytest
@@ -10,8 +9,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.colors import to_rgba  # noqa: E402
 
+from biofilm_jax.cli import main as cli_main  # noqa: E402
 from biofilm_jax import render  # noqa: E402
-from biofilm_jax import render_cli  # noqa: E402
 from biofilm_jax.io import RunWriter  # noqa: E402
 
 R = 0.8
@@ -40,12 +39,6 @@ def _write_run(path, frames, config=None):
     return str(path)
 
 
-def _cli(argv):
-    p = argparse.ArgumentParser(prog="biofilm-jax")
-    s = p.add_subparsers()
-    render_cli.register(s)
-    a = p.parse_args(argv)
-    return a.func(a)
 
 
 # -- colour rule -------------------------------------------------------------------------
@@ -230,21 +223,21 @@ def test_movie_frame_out_of_range(tmp_path):
 # -- command line --------------------------------------------------------------------------
 def test_cli_writes_default_png(tmp_path, capsys):
     path = _write_run(tmp_path / "run.h5", [_two_cells(), _two_cells(1.0)])
-    assert _cli(["render", path, "--views", "top"]) == 0
+    assert cli_main(["render", path, "--views", "top"]) == 0
     assert (tmp_path / "run_frame1.png").stat().st_size > 1000
-    assert _cli(["render", path, "--frame", "0", "--out", str(tmp_path / "a.png")]) == 0
+    assert cli_main(["render", path, "--frame", "0", "--out", str(tmp_path / "a.png")]) == 0
     assert (tmp_path / "a.png").stat().st_size > 1000
 
 
 def test_cli_missing_file(tmp_path, capsys):
-    assert _cli(["render", str(tmp_path / "nope.h5")]) == 2
+    assert cli_main(["render", str(tmp_path / "nope.h5")]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "nope.h5" in err
 
 
 def test_cli_frame_out_of_range(tmp_path, capsys):
     path = _write_run(tmp_path / "run.h5", [_two_cells(), _two_cells(1.0)])
-    assert _cli(["render", path, "--frame", "7"]) == 2
+    assert cli_main(["render", path, "--frame", "7"]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "out of range" in err
     assert not list(tmp_path.glob("*.png"))
@@ -253,8 +246,8 @@ def test_cli_frame_out_of_range(tmp_path, capsys):
 def test_cli_invalid_file_and_views(tmp_path, capsys):
     bad = tmp_path / "bad.h5"
     bad.write_text("not hdf5")
-    assert _cli(["render", str(bad)]) == 2
+    assert cli_main(["render", str(bad)]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
     path = _write_run(tmp_path / "run.h5", [_two_cells()])
-    assert _cli(["render", path, "--views", "side"]) == 2
+    assert cli_main(["render", path, "--views", "side"]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1

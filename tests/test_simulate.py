@@ -67,7 +67,7 @@ def test_capacity_growth_loses_nothing_and_changes_nothing(small_run, tmp_path):
     ia, ib = np.argsort(a["id"]), np.argsort(b["id"])
     assert np.allclose(a["r"][ia], b["r"][ib], atol=1e-8)
     assert np.allclose(a["n"][ia], b["n"][ib], atol=1e-8)
-    assert np.array_equal(a["l"][ia], b["l"][ib]) or np.allclose(a["l"][ia], b["l"][ib], rtol=1e-12)
+    assert np.allclose(a["l"][ia], b["l"][ib], rtol=1e-12)
 
 
 def test_same_seed_same_frames_and_other_seed_differs(small_run):

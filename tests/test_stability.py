@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from biofilm_jax.cli import main as cli_main  # noqa: E402
 from biofilm_jax import stability as st
 from biofilm_jax import stability_cli
 from biofilm_jax.energy import total_energy
@@ -542,20 +543,12 @@ def test_dynamics_other_lengths(table, l):
 # ---------------------------------------------------------------------------
 # command line
 # ---------------------------------------------------------------------------
-def _cli(argv):
-    import argparse
-
-    parser = argparse.ArgumentParser(prog="biofilm-jax")
-    sub = parser.add_subparsers()
-    stability_cli.register(sub)
-    args = parser.parse_args(argv)
-    return args.func(args)
 
 
 def test_cli_json_rows(capsys, table):
     import json
 
-    assert _cli(["stability", "--lengths", ",".join(map(str, LENGTHS)), "--json"]) == 0
+    assert cli_main(["stability", "--lengths", ",".join(map(str, LENGTHS)), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     rows = out["rows"]
     assert [r["l"] for r in rows] == LENGTHS
@@ -574,14 +567,14 @@ def test_cli_json_rows(capsys, table):
 
 def test_cli_table_and_plot(capsys, tmp_path):
     png = tmp_path / "thr.png"
-    assert _cli(["stability", "--lengths", "0.5,2.0", "--plot", str(png)]) == 0
+    assert cli_main(["stability", "--lengths", "0.5,2.0", "--plot", str(png)]) == 0
     text = capsys.readouterr().out
     assert "unstable" in text and "τ_peel" in text and png.stat().st_size > 10_000
 
 
 @pytest.mark.parametrize("bad", ["1.0,abc", "1.0,-2", "", "1.0,,2", "nan"])
 def test_cli_bad_lengths_one_line(capsys, bad):
-    assert _cli(["stability", "--lengths", bad, "--json"]) == 2
+    assert cli_main(["stability", "--lengths", bad, "--json"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("biofilm-jax: error: --lengths")
 
@@ -589,7 +582,7 @@ def test_cli_bad_lengths_one_line(capsys, bad):
 def test_cli_bad_config_one_line(capsys, tmp_path):
     cfg = tmp_path / "bad.toml"
     cfg.write_text("[params]\nR_um = -1.0\n")
-    assert _cli(["stability", str(cfg), "--json"]) == 2
+    assert cli_main(["stability", str(cfg), "--json"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "R_um" in err[0]
-    assert _cli(["stability", str(tmp_path / "missing.toml")]) == 2
+    assert cli_main(["stability", str(tmp_path / "missing.toml")]) == 2
