@@ -39,13 +39,14 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from .energy import all_pairs, generalized_forces
+from .contacts import DensePairs, ListedPairs, empty_contacts
+from .energy import all_pairs, contact_energy, pair_closest
 from .growth import alpha_for_ids, daughter_positions, grow_length, normal_by_id
-from .mobility import advance_orientation, friction_coefficients, implicit_displacements, velocities
+from .mobility import advance_orientation, friction_coefficients, implicit_displacements_packed, velocities
 from .state import CellState
-from .stiffness import contact_gn_blocks, surface_hessian_zn
+from .stiffness import contact_gn_sums, surface_forces_and_hessian
 
-__all__ = ["Events", "StepOptions", "SimCarry", "mechanics_step", "colony_step", "run_chunk",
+__all__ = ["Events", "StepOptions", "SimCarry", "mechanics_forces", "mechanics_step", "colony_step", "run_chunk",
            "simulate_dense", "empty_events", "detached"]
 
 
@@ -115,33 +116,59 @@ def detached(r, n, l, R):
     return r[:, 2] - 0.5 * l * jnp.abs(n[:, 2]) >= R
 
 
-def mechanics_step(cells: CellState, pairs, params, dt, scheme: str):
-    """Positions and orientations after one mechanics step (see module docstring)."""
+def _cell_move(dr, dn, l):
+    """Largest displacement of any point of each cell's centre line, |Δr| + (ℓ/2)|Δn| (μm)."""
+    return jnp.sqrt(jnp.sum(dr * dr, -1)) + 0.5 * l * jnp.sqrt(jnp.sum(dn * dn, -1))
+
+
+def mechanics_forces(cells: CellState, pairs, params, stiffness: bool = True):
+    """Forces of S16 and (optionally) the stepper's stiffness terms, in one pass.
+
+    The closest points of the listed pairs are found once (`energy.pair_closest`)
+    and serve both the contact forces (``jax.grad`` of `energy.contact_energy`)
+    and the Gauss–Newton blocks; the surface forces and their (z, n_z) Hessian
+    come from one forward-over-reverse pass (`stiffness.surface_forces_and_hessian`).
+    F, G equal `energy.generalized_forces` (tests).
+
+    Returns (F, G, S, surface) with F, G (N, 3); S (N, 3, 6) packed contact
+    blocks and surface = (h_zz, h_zn, h_nn), or None for both if not ``stiffness``.
+    """
     r, n, l, alive = cells.r, cells.n, cells.l, cells.alive
-    F, G = generalized_forces(r, n, l, alive, params, pairs)
+    closest = pair_closest(r, n, l, alive, pairs)
+    gr, gn = jax.grad(contact_energy, argnums=(0, 1))(r, n, l, alive, params, pairs, closest)
+    Fz, Gz, hzz, hzn, hnn = surface_forces_and_hessian(r, n, l, params)
+    F = (-gr).at[:, 2].add(jnp.where(alive, Fz, 0.0))
+    G = (-gn).at[:, 2].add(jnp.where(alive, Gz, 0.0))
+    if not stiffness:
+        return F, G, None, None
+    S = contact_gn_sums(r, n, l, alive, params, pairs, closest)
+    return F, G, S, (hzz, hzn, hnn)
+
+
+def mechanics_step(cells: CellState, pairs, params, dt, scheme: str):
+    """Positions and orientations after one mechanics step (see module docstring).
+
+    Returns (r, n, move) with move (N,) the largest displacement of any point
+    of each cell (μm; 0 for empty slots).
+    """
+    r, n, l, alive = cells.r, cells.n, cells.l, cells.alive
+    if scheme not in ("euler", "semi_implicit"):
+        raise ValueError(f"scheme = {scheme!r} is not allowed: must be 'semi_implicit' or 'euler'")
+    F, G, S, surface = mechanics_forces(cells, pairs, params, stiffness=scheme == "semi_implicit")
     K = friction_coefficients(r, n, l, params)
     if scheme == "euler":
         rdot, ndot = velocities(F, G, n, K)
         dr, dn = dt * rdot, dt * ndot
-    elif scheme == "semi_implicit":
-        hzz, hzn, hnn = surface_hessian_zn(r, n, l, params)
-        D = contact_gn_blocks(r, n, l, alive, params, pairs)
-        D = D.at[:, 2, 2].add(hzz).at[:, 2, 5].add(hzn).at[:, 5, 2].add(hzn).at[:, 5, 5].add(hnn)
-        kappa = jnp.maximum(jnp.sum(n * G, -1), 0.0)  # curvature of |n| = 1
-        idx = jnp.arange(3, 6)
-        D = D.at[:, idx, idx].add(kappa[:, None])
-        dr, dn = implicit_displacements(F, G, n, K, D, dt, alive)
     else:
-        raise ValueError(f"scheme = {scheme!r} is not allowed: must be 'semi_implicit' or 'euler'")
+        kappa = jnp.maximum(jnp.sum(n * G, -1), 0.0)  # curvature of |n| = 1
+        dr, dn = implicit_displacements_packed(F, G, n, K, S, surface, kappa, dt, alive)
     live = alive[:, None]
     r = jnp.where(live, r + dr, r)
     n = jnp.where(live, advance_orientation(n, dn, 1.0), n)
-    # largest displacement of any point of any cell: |Δr| + (ℓ/2)|Δn|
-    move = jnp.sqrt(jnp.sum(dr * dr, -1)) + 0.5 * l * jnp.sqrt(jnp.sum(dn * dn, -1))
-    return r, n, jnp.max(jnp.where(alive, move, 0.0))
+    return r, n, jnp.where(alive, _cell_move(dr, dn, l), 0.0)
 
 
-def _adaptive_mechanics(cells: CellState, pairs, params, dt, h, opts: StepOptions):
+def _adaptive_mechanics(cells: CellState, ps, params, dt, h, opts: StepOptions):
     """Mechanics over dt by error-controlled substeps (step doubling, Richardson).
 
     Each attempt of size h takes one semi-implicit step of h and two of h/2;
@@ -153,47 +180,45 @@ def _adaptive_mechanics(cells: CellState, pairs, params, dt, h, opts: StepOption
     at 2h and at what is left of dt.  The authors of the seed used RKF45 with
     an absolute tolerance of 1e-4 R, held to the explicit stability limit;
     here the stiff per-cell modes are implicit, so h follows the accuracy.
+    The pair list ``ps`` is refreshed before every attempt and told every
+    accepted substep's motion (`contacts`).
 
-    Returns (r, n, move, h_next, n_attempts, failed).
+    Returns (r, n, ps, move (N,) summed over accepted substeps, h_next,
+    n_attempts, failed).
     """
     R = params.R
     tol = opts.tol
     c0 = cells
 
-    def sub(c, step):
-        r, n, _ = mechanics_step(c, pairs, params, step, "semi_implicit")
-        return r, n
-
     def cond(st):
-        r, n, t_done, h, k, move = st
+        r, n, ps, t_done, h, k, move = st
         return (t_done < dt * (1 - 1e-9)) & (k < opts.max_substeps)
 
     def body(st):
-        r, n, t_done, h, k, move = st
+        r, n, ps, t_done, h, k, move = st
         h = jnp.minimum(h, dt - t_done)
         c = c0.replace(r=r, n=n)
-        r1, n1 = sub(c, h)
-        rh, nh = sub(c, 0.5 * h)
-        r2, n2 = sub(c.replace(r=rh, n=nh), 0.5 * h)
-        err_cell = jnp.sqrt(jnp.sum((r2 - r1) ** 2, -1)) + 0.5 * c0.l * jnp.sqrt(jnp.sum((n2 - n1) ** 2, -1))
+        ps, pairs = ps.refresh(c, params)
+        r1, n1, _ = mechanics_step(c, pairs, params, h, "semi_implicit")
+        rh, nh, _ = mechanics_step(c, pairs, params, 0.5 * h, "semi_implicit")
+        r2, n2, _ = mechanics_step(c.replace(r=rh, n=nh), pairs, params, 0.5 * h, "semi_implicit")
+        err_cell = _cell_move(r2 - r1, n2 - n1, c0.l)
         err = jnp.max(jnp.where(c0.alive, err_cell, 0.0)) / R
         ok = err <= tol
         r_new = 2.0 * r2 - r1
         n_new = 2.0 * n2 - n1
         n_new = n_new / jnp.linalg.norm(n_new, axis=-1, keepdims=True)
-        step_move = jnp.max(jnp.where(c0.alive, jnp.sqrt(jnp.sum((r_new - r) ** 2, -1))
-                                      + 0.5 * c0.l * jnp.sqrt(jnp.sum((n_new - n) ** 2, -1)), 0.0))
+        step_move = jnp.where(ok & c0.alive, _cell_move(r_new - r, n_new - n, c0.l), 0.0)
         factor = jnp.clip(0.9 * jnp.sqrt(tol / jnp.maximum(err, 1e-30)), 0.2, 2.0)
         r = jnp.where(ok, r_new, r)
         n = jnp.where(ok, n_new, n)
         t_done = jnp.where(ok, t_done + h, t_done)
-        move = jnp.where(ok, jnp.maximum(move, step_move), move)
-        return r, n, t_done, h * factor, k + 1, move
+        return r, n, ps.moved(step_move), t_done, h * factor, k + 1, move + step_move
 
     zero = jnp.zeros((), c0.r.dtype)
-    r, n, t_done, h, k, move = jax.lax.while_loop(
-        cond, body, (c0.r, c0.n, zero, jnp.minimum(h, dt), jnp.int32(0), zero))
-    return r, n, move, h, k, t_done < dt * (1 - 1e-9)
+    r, n, ps, t_done, h, k, move = jax.lax.while_loop(
+        cond, body, (c0.r, c0.n, ps, zero, jnp.minimum(h, dt), jnp.int32(0), jnp.zeros_like(c0.l)))
+    return r, n, ps, move, h, k, t_done < dt * (1 - 1e-9)
 
 
 def _turn_about_z(n, angle):
@@ -205,15 +230,22 @@ def _scatter(arr, idx, val):
     return arr.at[idx].set(val, mode="drop")
 
 
-def colony_step(carry: SimCarry, pairs, params, dt, key, opts: StepOptions) -> SimCarry:
-    """One full step: mechanics, removal (quasi-3D), growth, division."""
+def colony_step(carry: SimCarry, ps, params, dt, key, opts: StepOptions):
+    """One full step: mechanics, removal (quasi-3D), growth, division.
+
+    ``ps`` supplies the pairs (`contacts.DensePairs` or `contacts.ListedPairs`)
+    and is kept up to date with every motion, removal and division.
+    Returns (carry, ps).
+    """
     c = carry.cells
     N = c.capacity
     if opts.scheme == "adaptive":
-        r, n, move, h, k, failed = _adaptive_mechanics(c, pairs, params, dt, carry.h, opts)
+        r, n, ps, move, h, k, failed = _adaptive_mechanics(c, ps, params, dt, carry.h, opts)
         extra = dict(h=h, n_substeps=carry.n_substeps + k, n_failed=carry.n_failed + failed.astype(jnp.int32))
     else:
+        ps, pairs = ps.refresh(c, params)
         r, n, move = mechanics_step(c, pairs, params, dt, opts.scheme)
+        ps = ps.moved(move)
         extra = dict(h=carry.h, n_substeps=carry.n_substeps, n_failed=carry.n_failed)
     alive = c.alive
     t = carry.t + dt
@@ -237,8 +269,11 @@ def colony_step(carry: SimCarry, pairs, params, dt, key, opts: StepOptions) -> S
         alive = alive & ~gone
         n_removed = n_removed + jnp.sum(gone, dtype=jnp.int32)
 
-    # --- growth, exact S4 ---
+    ps = ps.dropped(alive)
+
+    # --- growth, exact S4 (each end moves out by Δℓ/2) ---
     l = jnp.where(alive, grow_length(c.l, c.alpha, dt, params.R), c.l)
+    ps = ps.moved(0.5 * (l - c.l))
 
     # --- division into free slots ---
     dividing = alive & (l >= params.l_div)
@@ -283,39 +318,38 @@ def colony_step(carry: SimCarry, pairs, params, dt, key, opts: StepOptions) -> S
     )
     cells = CellState(r=r_new, n=n_new_arr, l=l_new, alpha=alpha, alive=alive_new, id=ids,
                       parent=parent, t_birth=t_birth)
+    ps = ps.divided(ok, target)
     return SimCarry(cells=cells, t=t, next_id=carry.next_id + 2 * n_new, n_removed=n_removed,
                     n_divisions=carry.n_divisions + n_new, slot_overflow=overflow,
-                    max_move=jnp.maximum(carry.max_move, move), events=ev, **extra)
+                    max_move=jnp.maximum(carry.max_move, jnp.max(move)), events=ev, **extra), ps
 
 
-@partial(jax.jit, static_argnames=("n_steps", "opts"))
-def run_chunk(carry: SimCarry, nbrs, origin, park, params, dt, key, n_steps: int, opts: StepOptions):
-    """n_steps colony steps with a jax-md neighbour list (updated every step).
+@partial(jax.jit, static_argnames=("n_steps", "opts", "contact_size"))
+def run_chunk(carry: SimCarry, nbrs, origin, park, skin, params, dt, key, n_steps: int,
+              opts: StepOptions, contact_size: int):
+    """n_steps colony steps with a jax-md neighbour list and a contact list.
 
-    The list is rebuilt at the start of the chunk (so a chunk's result is a
-    function of its start state alone — checkpoints resume bit for bit) and
-    whenever a cell has moved more than half the skin.
+    The contact list (`contacts`, ``contact_size`` entries) is pruned from the
+    jax-md list at the first step — which also rebuilds the jax-md list, so a
+    chunk's result is a function of its start state alone and checkpoints
+    resume bit for bit — and again whenever a cell's motion since the last
+    prune could bring an unlisted pair into contact.
 
-    Returns (carry, nbrs); the host checks ``carry.slot_overflow``,
-    ``carry.events`` counts and ``nbrs.did_buffer_overflow``.
+    Returns (carry, ps) with ps a `contacts.ListedPairs`; the host checks
+    ``carry.slot_overflow``, the ``carry.events`` counts,
+    ``ps.nbrs.did_buffer_overflow`` and ``ps.contacts.overflow``.
     """
-
-    def positions(cells):
-        xy = cells.r[:, :2] + origin
-        return jnp.where(cells.alive[:, None], xy, park)
-
-    pos0 = positions(carry.cells)
-    far = dataclasses.replace(nbrs, reference_position=pos0 + 1e6)
-    nbrs = far.update(pos0)
+    N = carry.cells.capacity
+    ps = ListedPairs(nbrs=nbrs, contacts=empty_contacts(N, contact_size, carry.cells.r.dtype),
+                     origin=origin, park=park, skin=skin)
+    ps = dataclasses.replace(ps, nbrs=dataclasses.replace(
+        nbrs, reference_position=ps.positions(carry.cells) + 1e6))  # force a rebuild
 
     def body(state, _):
-        carry, nbrs = state
-        nbrs = nbrs.update(positions(carry.cells))
-        carry = colony_step(carry, nbrs.idx, params, dt, key, opts)
-        return (carry, nbrs), None
+        return colony_step(*state, params, dt, key, opts), None
 
-    (carry, nbrs), _ = jax.lax.scan(body, (carry, nbrs), None, length=n_steps)
-    return carry, nbrs
+    (carry, ps), _ = jax.lax.scan(body, (carry, ps), None, length=n_steps)
+    return carry, ps
 
 
 def simulate_dense(carry: SimCarry, params, dt, key, n_steps: int, opts: StepOptions):
@@ -325,10 +359,10 @@ def simulate_dense(carry: SimCarry, params, dt, key, n_steps: int, opts: StepOpt
     parameters) and ``jax.grad`` (through the mechanics; divisions are
     discrete events) all apply.  Check ``carry.slot_overflow`` afterwards.
     """
-    pairs = all_pairs(carry.cells.capacity)
+    ps = DensePairs(all_pairs(carry.cells.capacity))
 
     def body(carry, _):
-        return colony_step(carry, pairs, params, dt, key, opts), None
+        return colony_step(carry, ps, params, dt, key, opts)[0], None
 
     carry, _ = jax.lax.scan(body, carry, None, length=n_steps)
     return carry

@@ -87,7 +87,8 @@ class RunConfig:
       seed: random seed (growth rates at birth).
       dtype: "float64" or "float32".
       capacity: initial number of cell slots (0: automatic, grows as needed).
-      skin: neighbour-list skin (μm).
+      skin: contact-list skin s (μm): pairs closer than 2R + s are evaluated, re-pruned
+        when a cell may have moved s/2 (see `contacts`); speed only, not results.
       tol: "adaptive" scheme: local error tolerance per substep, in units of R.
       max_substeps: "adaptive" scheme: substeps allowed per step before the
         run stops (a tip-over can need substeps of ~0.01 s).
@@ -107,7 +108,7 @@ class RunConfig:
     seed: int = 0
     dtype: str = "float64"
     capacity: int = 0
-    skin: float = 1.0
+    skin: float = 0.5
     division_angle_sd: float = 0.05
     tol: float = 1e-3
     max_substeps: int = 1000
@@ -132,7 +133,7 @@ _RUN_KEYS = {  # key → (field, factor, kind)
     "frame_interval_s": ("frame_interval", 1.0, "pos"), "frame_interval_min": ("frame_interval", 60.0, "pos"),
     "checkpoint_every": ("checkpoint_every", 1, "posint"),
     "seed": ("seed", 1, "int"), "capacity": ("capacity", 1, "nonnegint"),
-    "skin_um": ("skin", 1.0, "pos"),
+    "skin_um": ("skin", 0.5, "pos"),
     "division_angle_sd_rad": ("division_angle_sd", 1.0, "nonneg"),
     "tol_R": ("tol", 1.0, "pos"),
     "max_substeps": ("max_substeps", 1, "posint"),

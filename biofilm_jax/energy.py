@@ -27,7 +27,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .geometry import segment_distance_vector
+from .geometry import closest_parameters, segment_distance_vector
 from .surface import surface_energy
 
 __all__ = [
@@ -35,6 +35,8 @@ __all__ = [
     "pair_energy",
     "all_pairs",
     "pair_energies",
+    "pair_closest",
+    "contact_energy",
     "total_energy",
     "generalized_forces",
     "torques",
@@ -52,12 +54,13 @@ def _unit_or_zero(v):
     return v / jnp.where(nv > 0, nv, 1.0)[..., None]
 
 
-def pair_overlap(r_i, n_i, l_i, r_j, n_j, l_j, R):
+def pair_overlap(r_i, n_i, l_i, r_j, n_j, l_j, R, closest=None):
     """Overlap δ_ij = 2R − d_ij of two cells (μm); negative when apart (S6).
 
-    Shapes: r, n (3,), l scalar (vmap for batches).
+    Shapes: r, n (3,), l scalar (vmap for batches); ``closest`` optional
+    precomputed closest-point parameters (see `geometry.segment_distance_vector`).
     """
-    delta_vec = segment_distance_vector(r_i, n_i, l_i, r_j, n_j, l_j)
+    delta_vec = segment_distance_vector(r_i, n_i, l_i, r_j, n_j, l_j, closest)
     tiny = jnp.sqrt(jnp.finfo(delta_vec.dtype).eps) * R
     dist2 = delta_vec @ delta_vec
     degenerate = dist2 < tiny * tiny
@@ -69,9 +72,9 @@ def pair_overlap(r_i, n_i, l_i, r_j, n_j, l_j, R):
     return 2.0 * R - _safe_norm(delta_vec)
 
 
-def pair_energy(r_i, n_i, l_i, r_j, n_j, l_j, params):
+def pair_energy(r_i, n_i, l_i, r_j, n_j, l_j, params, closest=None):
     """Hertz contact energy E0 R^{1/2} δ^{5/2} of one pair (S6), pN·μm."""
-    delta = pair_overlap(r_i, n_i, l_i, r_j, n_j, l_j, params.R)
+    delta = pair_overlap(r_i, n_i, l_i, r_j, n_j, l_j, params.R, closest)
     d = jnp.where(delta > 0, delta, 0.0)
     return params.E0 * jnp.sqrt(params.R) * d * d * jnp.sqrt(d)
 
@@ -82,31 +85,58 @@ def all_pairs(n_cells: int):
     return jnp.stack([i, j])
 
 
-def pair_energies(r, n, l, alive, params, pairs):
-    """Energies of the listed pairs (S6), shape (M,); masked pairs give 0.
+def _pair_inputs(r, n, l, alive, pairs):
+    """Gather the two cells of each listed pair, with the pair mask.
 
-    Args:
-      r, n: (N, 3); l: (N,); alive: (N,) bool.
-      pairs: (2, M) int, each unordered pair once; an index ≥ N (jax-md's
-        padding) or a dead cell masks the pair.
+    An index ≥ N (jax-md's padding) or a dead cell masks the pair.  A cell
+    whose state went NaN/Inf must not contaminate its neighbours (so the
+    run's error names the right cell): its pairs are dropped and safe values
+    fed instead.  Returns (valid (M,), (r_i, n_i, l_i, r_j, n_j, l_j)).
     """
     N = r.shape[0]
     i, j = pairs[0], pairs[1]
     valid = (i < N) & (j < N) & (i != j)
     ic = jnp.minimum(i, N - 1)
     jc = jnp.minimum(j, N - 1)
-    # A cell whose state went NaN/Inf must not contaminate its neighbours (so the
-    # run's error names the right cell): drop its pairs and feed safe values.
     finite = jnp.all(jnp.isfinite(r), -1) & jnp.all(jnp.isfinite(n), -1) & jnp.isfinite(l)
     ok = alive & finite
     valid = valid & ok[ic] & ok[jc]
     r = jnp.where(finite[:, None], r, 0.0)
     n = jnp.where(finite[:, None], n, 1.0)
     l = jnp.where(finite, l, 0.0)
-    e = jax.vmap(pair_energy, in_axes=(0, 0, 0, 0, 0, 0, None))(
-        r[ic], n[ic], l[ic], r[jc], n[jc], l[jc], params
-    )
+    return valid, (r[ic], n[ic], l[ic], r[jc], n[jc], l[jc])
+
+
+def pair_closest(r, n, l, alive, pairs):
+    """Closest-point parameters (σ*, τ*) of the listed pairs, each (M,), no gradient.
+
+    Computed once, they serve the energy (`pair_energies` with ``closest``)
+    and the stiffness blocks (`stiffness.contact_gn_sums`) of the same step.
+    """
+    _, args = _pair_inputs(r, n, l, alive, pairs)
+    return jax.lax.stop_gradient(jax.vmap(closest_parameters)(*args))
+
+
+def pair_energies(r, n, l, alive, params, pairs, closest=None):
+    """Energies of the listed pairs (S6), shape (M,); masked pairs give 0.
+
+    Args:
+      r, n: (N, 3); l: (N,); alive: (N,) bool.
+      pairs: (2, M) int, each unordered pair once; an index ≥ N (jax-md's
+        padding) or a dead cell masks the pair.
+      closest: optional (σ*, τ*) from `pair_closest` (same r, n, l, pairs).
+    """
+    valid, args = _pair_inputs(r, n, l, alive, pairs)
+    if closest is None:
+        e = jax.vmap(pair_energy, in_axes=(0, 0, 0, 0, 0, 0, None))(*args, params)
+    else:
+        e = jax.vmap(pair_energy, in_axes=(0, 0, 0, 0, 0, 0, None, 0))(*args, params, closest)
     return jnp.where(valid, e, 0.0)
+
+
+def contact_energy(r, n, l, alive, params, pairs, closest=None):
+    """Sum of the cell–cell energies S6 of the listed pairs, pN·μm (see `pair_energies`)."""
+    return jnp.sum(pair_energies(r, n, l, alive, params, pairs, closest))
 
 
 @jax.jit

@@ -81,16 +81,20 @@ def closest_parameters(r_i, n_i, l_i, r_j, n_j, l_j):
     return jax.lax.stop_gradient(sigma), jax.lax.stop_gradient(tau)
 
 
-def segment_distance_vector(r_i, n_i, l_i, r_j, n_j, l_j):
+def segment_distance_vector(r_i, n_i, l_i, r_j, n_j, l_j, closest=None):
     """Vector from the closest point on segment j to that on segment i (μm).
 
     Its norm is the centre-line distance d_ij of S6 (overlap δ_ij = 2R − d_ij).
     Differentiable in all arguments; the closest-point parameters carry no
-    gradient (envelope theorem, module docstring).
+    gradient (envelope theorem, module docstring), so they may be passed in
+    precomputed as ``closest = (σ*, τ*)`` (the stepper computes them once per
+    step for the forces and the stiffness blocks).
 
     Shapes: r, n (3,), l scalar; returns (3,).
     """
-    sigma, tau = closest_parameters(r_i, n_i, l_i, r_j, n_j, l_j)
+    if closest is None:
+        closest = closest_parameters(r_i, n_i, l_i, r_j, n_j, l_j)
+    sigma, tau = jax.lax.stop_gradient(closest)
     p = r_i + (0.5 * l_i * sigma) * n_i
     q = r_j + (0.5 * l_j * tau) * n_j
     return p - q

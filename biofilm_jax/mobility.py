@@ -30,7 +30,8 @@ import jax.numpy as jnp
 from .surface import area_moments
 
 __all__ = ["friction_coefficients", "velocities", "advance_orientation", "friction_matrix",
-           "tangent_basis", "cholesky_solve", "implicit_displacements"]
+           "tangent_basis", "cholesky_solve", "implicit_displacements",
+           "implicit_displacements_packed"]
 
 
 def friction_coefficients(r, n, l, params):
@@ -116,16 +117,13 @@ def tangent_basis(n):
     return jnp.stack([t1, t2], -1)
 
 
-def cholesky_solve(A, b):
-    """Solve A x = b for a batch of small SPD matrices, unrolled (A (N,k,k), b (N,k)).
-
-    For k = 5 this is 10–20× faster than batched ``jnp.linalg.solve`` on CPU.
-    """
-    k = A.shape[-1]
+def _cholesky_solve_lists(A, b):
+    """Unrolled Cholesky solve; A[i][j] (i ≥ j) and b[i] are batched (N,) arrays."""
+    k = len(b)
     L = [[None] * k for _ in range(k)]
     for i in range(k):
         for j in range(i + 1):
-            s = A[:, i, j]
+            s = A[i][j]
             for m in range(j):
                 s = s - L[i][m] * L[j][m]
             if i == j:
@@ -134,7 +132,7 @@ def cholesky_solve(A, b):
                 L[i][j] = s / L[j][j]
     y = [None] * k
     for i in range(k):
-        s = b[:, i]
+        s = b[i]
         for m in range(i):
             s = s - L[i][m] * y[m]
         y[i] = s / L[i][i]
@@ -144,7 +142,58 @@ def cholesky_solve(A, b):
         for m in range(i + 1, k):
             s = s - L[m][i] * x[m]
         x[i] = s / L[i][i]
+    return x
+
+
+def cholesky_solve(A, b):
+    """Solve A x = b for a batch of small SPD matrices, unrolled (A (N,k,k), b (N,k)).
+
+    For k = 5 this is 10–20× faster than batched ``jnp.linalg.solve`` on CPU.
+    """
+    k = A.shape[-1]
+    x = _cholesky_solve_lists([[A[:, i, j] for j in range(k)] for i in range(k)],
+                              [b[:, i] for i in range(k)])
     return jnp.stack(x, -1)
+
+
+def _implicit_solve(F, G, n, K, D, dt, alive):
+    """The 5×5 tangent-space solve of `implicit_displacements`, entry by entry.
+
+    ``D(a, b)`` returns the (N,) entry (a, b) of the symmetric 6×6 stiffness
+    block.  With T = [t1 t2] spanning the plane ⊥ n, the tangent-space matrix
+    is Bᵀ A6 B with B = diag(I₃, T), A6 = M/dt + D; writing its entries out
+    (rather than batched 6×5 products, which XLA runs slowly on CPU) makes the
+    whole step a few hundred fused element-wise operations per cell.
+    """
+    k = [K[..., 0], K[..., 1], K[..., 2]]  # (N, 3) each: k0, k1, k2 per component
+
+    def A6(a, b):
+        v = D(a, b)
+        if a % 3 == b % 3:
+            v = v + k[(a >= 3) + (b >= 3)][:, a % 3] / dt
+        return v
+
+    T = tangent_basis(n)
+    t = [[T[:, c, m] for c in range(3)] for m in range(2)]  # t[m][c]
+    A = [[None] * 5 for _ in range(5)]
+    for a in range(3):
+        for b in range(a + 1):
+            A[a][b] = A6(a, b)
+    for m in range(2):
+        for a in range(3):
+            A[3 + m][a] = sum(A6(3 + c, a) * t[m][c] for c in range(3))
+        for q in range(m + 1):
+            A[3 + m][3 + q] = sum(t[m][c] * A6(3 + c, 3 + d) * t[q][d] for c in range(3) for d in range(3))
+    one, zero = jnp.ones_like(alive, n.dtype), jnp.zeros_like(alive, n.dtype)
+    for a in range(5):
+        for b in range(a + 1):
+            A[a][b] = jnp.where(alive, A[a][b], one if a == b else zero)
+    rhs = [F[:, 0], F[:, 1], F[:, 2]] + [sum(t[m][c] * G[:, c] for c in range(3)) for m in range(2)]
+    rhs = [jnp.where(alive, v, 0.0) for v in rhs]
+    y = _cholesky_solve_lists(A, rhs)
+    dr = jnp.stack(y[:3], -1)
+    dn = y[3][:, None] * T[:, :, 0] + y[4][:, None] * T[:, :, 1]
+    return dr, dn
 
 
 def implicit_displacements(F, G, n, K, D, dt, alive):
@@ -163,16 +212,30 @@ def implicit_displacements(F, G, n, K, D, dt, alive):
     Returns:
       (Δr, Δn), each (N, 3), zero for dead slots.
     """
-    N = n.shape[0]
-    A6 = friction_matrix(K) / dt + D
-    T = tangent_basis(n)
-    B = jnp.zeros((N, 6, 5), n.dtype)
-    B = B.at[:, jnp.arange(3), jnp.arange(3)].set(1.0)
-    B = B.at[:, 3:, 3:].set(T)
-    A5 = jnp.einsum("nai,nab,nbj->nij", B, A6, B)
-    A5 = jnp.where(alive[:, None, None], A5, jnp.eye(5, dtype=n.dtype))
-    rhs = jnp.einsum("nai,na->ni", B, jnp.concatenate([F, G], -1))
-    rhs = jnp.where(alive[:, None], rhs, 0.0)
-    y = cholesky_solve(A5, rhs)
-    dq = jnp.einsum("nai,ni->na", B, y)
-    return dq[:, :3], dq[:, 3:]
+    return _implicit_solve(F, G, n, K, lambda a, b: D[:, a, b], dt, alive)
+
+
+def implicit_displacements_packed(F, G, n, K, S, surface, kappa, dt, alive):
+    """`implicit_displacements` with D given in the stepper's packed form.
+
+    D = contacts + surface + constraint curvature, from
+    S: (N, 3, 6) Gauss–Newton sums (`stiffness.contact_gn_sums`),
+    surface = (h_zz, h_zn, h_nn), each (N,), the (z, n_z) Hessian of E_s,
+    kappa: (N,) curvature of |n| = 1 added on the n–n block.
+    """
+    hzz, hzn, hnn = surface
+    sym = {(0, 0): 0, (0, 1): 1, (0, 2): 2, (1, 1): 3, (1, 2): 4, (2, 2): 5}
+
+    def D(a, b):
+        v = S[:, (a >= 3) + (b >= 3), sym[tuple(sorted((a % 3, b % 3)))]]
+        if (a, b) == (2, 2):
+            v = v + hzz
+        elif (a, b) in ((2, 5), (5, 2)):
+            v = v + hzn
+        elif (a, b) == (5, 5):
+            v = v + hnn
+        if a >= 3 and a == b:
+            v = v + kappa
+        return v
+
+    return _implicit_solve(F, G, n, K, D, dt, alive)

@@ -134,18 +134,31 @@ class NeighborGrid:
         xy = r[:, :2] + jnp.asarray(self.origin, r.dtype)
         return jnp.where(alive[:, None], xy, jnp.asarray(self.park, r.dtype))
 
-    def allocate(self, r, alive, extra_per_cell: int = 0):
+    def allocate(self, r, alive, min_cell_capacity: int = 0):
         """A new jax-md neighbour list for the state (host side, not jit-able).
 
+        The cell list holds at least ``min_cell_capacity`` cells per bin (a
+        fixed, generous size spares the recompiles of a densifying colony).
         jax-md makes a new cell-list closure at every allocation; it is swapped
         for a cached, identical one so that the jitted stepper (for which the
         closure is static) is not recompiled for every new list.
         """
-        nb = self.fns.allocate(self.positions(r, alive), extra_capacity=extra_per_cell)
+        pos = self.positions(r, alive)
+        nb = self.fns.allocate(pos)
+        if nb.cell_list_capacity is not None and nb.cell_list_capacity < min_cell_capacity:
+            nb = self.fns.allocate(pos, extra_capacity=min_cell_capacity - nb.cell_list_capacity)
         if nb.cell_list_fn is not None:
             key = (tuple(self.box.tolist()), self.cutoff, self.skin, nb.cell_list_capacity)
             nb = dataclasses.replace(nb, cell_list_fn=_CELL_LIST_FNS.setdefault(key, nb.cell_list_fn))
         return nb
+
+    @staticmethod
+    def overflows(nbrs) -> tuple[bool, bool]:
+        """(cell list overflowed, pair buffer overflowed) of a jax-md list (host side)."""
+        from jax_md.partition import PartitionErrorCode as PEC
+
+        code = int(nbrs.error.code)
+        return bool(code & PEC.CELL_LIST_OVERFLOW), bool(code & PEC.NEIGHBOR_LIST_OVERFLOW)
 
     def outgrown(self, xy_alive: np.ndarray) -> bool:
         """True when live cells come within one bin of the colony region's edge."""

@@ -129,9 +129,13 @@ class _Run:
                                 division_angle_sd=float(cfg.run.division_angle_sd))
         from .neighbors import contact_cutoff
 
-        # 2% above ℓ_div: a step may carry a cell slightly past it before it divides
-        self.cutoff = contact_cutoff(float(cfg.params.R), 1.02 * float(cfg.params.l_div))
-        self.skin = cfg.run.skin
+        self.skin = float(cfg.run.skin)
+        # centre distance at which two cells can come within 2R + skin (2% above ℓ_div:
+        # a step may carry a cell slightly past it before it divides)
+        self.cutoff = contact_cutoff(float(cfg.params.R), 1.02 * float(cfg.params.l_div)) + self.skin
+        self.pairs_per_slot = 32    # jax-md list: ~24 per cell in a packed vertical core
+        self.contacts_per_slot = 4  # contact list: ~3 per cell (pairs within 2R + skin)
+        self.cell_capacity = 32     # cells per bin of jax-md's cell list (~18 in a vertical core)
 
     def regrid(self, carry):
         from .neighbors import NeighborGrid
@@ -144,20 +148,21 @@ class _Run:
         self.centre = self.grid.centre  # the colony's origin stays put for the whole run
         self.allocate(carry)
 
-    def allocate(self, carry, factor=1.0):
+    def allocate(self, carry):
+        """A jax-md list for the state; buffer sizes are fixed multiples of the capacity,
+        so that a run compiles once per capacity (and per buffer growth)."""
         import jax.numpy as jnp
 
         c = carry.cells
-        nb = self.grid.allocate(c.r, c.alive)
         N = c.capacity
+        nb = self.grid.allocate(c.r, c.alive, min_cell_capacity=self.cell_capacity)
+        self.cell_capacity = max(self.cell_capacity, nb.cell_list_capacity or 0)
+        target = self.pairs_per_slot * N
         occ = int(np.sum(np.asarray(nb.idx[0]) < N))
-        # room for the pairs to double, rounded up to a power of two so that a
-        # run re-allocates (and recompiles) only every doubling of the pairs
-        target = 1 << int(math.ceil(math.log2(max(64.0, factor * 2.0 * occ))))
-        if nb.max_occupancy != target:
-            extra = int(math.ceil(max(0, target - 1.5 * occ) / N))
-            nb = self.grid.allocate(c.r, c.alive, extra_per_cell=extra)
-            nb = dataclasses.replace(nb, idx=_fit_pairs(nb.idx, target, N), max_occupancy=target)
+        while occ > 0.75 * target:
+            self.pairs_per_slot *= 2
+            target = self.pairs_per_slot * N
+        nb = dataclasses.replace(nb, idx=_fit_pairs(nb.idx, target, N), max_occupancy=target)
         self.nbrs = nb
         self.origin = jnp.asarray(self.grid.origin, self.dtype)
         self.park = jnp.asarray(self.grid.park, self.dtype)
@@ -167,8 +172,9 @@ class _Run:
 
         import jax.numpy as jnp
 
-        return run_chunk(carry, self.nbrs, self.origin, self.park, self.params,
-                         jnp.asarray(self.cfg.run.dt, self.dtype), self.key, n_steps, self.opts)
+        return run_chunk(carry, self.nbrs, self.origin, self.park, jnp.asarray(self.skin, self.dtype),
+                         self.params, jnp.asarray(self.cfg.run.dt, self.dtype), self.key, n_steps, self.opts,
+                         self.contacts_per_slot * carry.cells.capacity)
 
 
 def _fit_pairs(idx, size, N):
@@ -228,7 +234,11 @@ def _checkpoint_arrays(carry, run):
     arrays.update(run.grid.to_arrays())
     attrs = {"t": float(carry.t), "next_id": int(carry.next_id), "n_removed": int(carry.n_removed),
              "n_divisions": int(carry.n_divisions), "event_size": int(carry.events.div_t.shape[0]),
-             "h": float(carry.h), "n_substeps": int(carry.n_substeps)}
+             "h": float(carry.h), "n_substeps": int(carry.n_substeps),
+             # buffer sizes: they fix the order of the pair sums, so a resumed run
+             # must use the same ones to reproduce the uninterrupted run bit for bit
+             "pairs_per_slot": run.pairs_per_slot, "contacts_per_slot": run.contacts_per_slot,
+             "cell_capacity": run.cell_capacity}
     return arrays, attrs
 
 
@@ -256,6 +266,7 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
     from .config import config_to_dict
     from .io import RunWriter
     from .colony import SimCarry, empty_events
+    from .neighbors import NeighborGrid
     from .state import CellState
 
     wall0 = time.perf_counter()
@@ -289,8 +300,9 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
                          events=empty_events(int(attrs["event_size"]), dtype),
                          h=jnp.asarray(attrs.get("h", cfg.run.dt), dtype),
                          n_substeps=jnp.int32(attrs.get("n_substeps", 0)), n_failed=jnp.int32(0))
-        from .neighbors import NeighborGrid
-
+        for name in ("pairs_per_slot", "contacts_per_slot", "cell_capacity"):
+            if name in attrs:
+                setattr(run, name, int(attrs[name]))
         run.grid = NeighborGrid.restore(arrays, run.cutoff, run.skin)
         run.centre = run.grid.centre
         run.allocate(carry)
@@ -311,9 +323,10 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
                                         max_move=jnp.zeros_like(carry.max_move),
                                         events=empty_events(carry.events.div_t.shape[0], dtype))
             while True:
-                new, nbrs = run.chunk(start, k)
-                overflow, nd, nr, nb_over = jax.device_get(
-                    (new.slot_overflow, new.events.n_div, new.events.n_rem, nbrs.did_buffer_overflow))
+                new, ps = run.chunk(start, k)
+                overflow, nd, nr, nb_over, cl_over = jax.device_get(
+                    (new.slot_overflow, new.events.n_div, new.events.n_rem, ps.nbrs.did_buffer_overflow,
+                     ps.contacts.overflow))
                 E = start.events.div_t.shape[0]
                 if overflow:
                     # ×4 while small (each new capacity costs a compile), ×2 from 1,024 slots
@@ -329,7 +342,15 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
                     start = dataclasses.replace(start, events=empty_events(2 * max(nd, nr, E), dtype))
                     continue
                 if nb_over:
-                    run.allocate(start, factor=2.0)
+                    cells_over, pairs_over = NeighborGrid.overflows(ps.nbrs)
+                    if cells_over:
+                        run.cell_capacity = int(1.5 * run.cell_capacity)
+                    if pairs_over:
+                        run.pairs_per_slot *= 2
+                    run.allocate(start)
+                    continue
+                if cl_over:
+                    run.contacts_per_slot *= 2
                     continue
                 break
             if not _finite(new.cells, np.asarray(new.cells.alive)):
@@ -344,7 +365,7 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
                     f"a cell moved {float(new.max_move):.3g} μm in one step of dt = {dt:g} s between "
                     f"t = {t0:g} s and {t0 + k * dt:g} s (more than {MAX_MOVE:g} R): the step is too large "
                     "for the mechanics (or the cells overlap too much); reduce run.dt_s")
-            carry, run.nbrs = new, nbrs
+            carry, run.nbrs = new, ps.nbrs
             cells = _cells_dict(carry.cells)
             last_cells = cells
             if writer:

@@ -33,7 +33,8 @@ import jax.numpy as jnp
 from .geometry import closest_parameters
 from .surface import surface_energy
 
-__all__ = ["surface_hessian_zn", "contact_gn_blocks", "psd_2x2"]
+__all__ = ["surface_hessian_zn", "surface_forces_and_hessian", "contact_gn_blocks", "contact_gn_sums",
+           "psd_2x2"]
 
 
 def _safe_sqrt(x):
@@ -62,53 +63,109 @@ def psd_2x2(a, b, c):
             l1p * v1y * v1y + l2p * v2y * v2y)
 
 
+def _surface_zn_energy(params):
+    def e(zn, ri, ni, li):
+        rr = ri.at[2].set(zn[0])[None]
+        nn = ni.at[2].set(zn[1])[None]
+        return surface_energy(rr, nn, li[None], params)[0]
+    return e
+
+
 def surface_hessian_zn(r, n, l, params):
     """Hessian of E_s,i with respect to (z, n_z) per cell, PSD-clipped.
 
     Shapes: r, n (N, 3); l (N,).  Returns (h_zz, h_zn, h_nn), each (N,), in
     pN/μm, pN, pN·μm.
     """
-
-    def e(zn, ri, ni, li):
-        rr = ri.at[2].set(zn[0])[None]
-        nn = ni.at[2].set(zn[1])[None]
-        return surface_energy(rr, nn, li[None], params)[0]
-
     zn = jnp.stack([r[:, 2], n[:, 2]], -1)
-    H = jax.vmap(jax.hessian(e))(zn, r, n, l)
+    H = jax.vmap(jax.hessian(_surface_zn_energy(params)))(zn, r, n, l)
     return psd_2x2(H[:, 0, 0], H[:, 0, 1], H[:, 1, 1])
 
 
-def contact_gn_blocks(r, n, l, alive, params, pairs):
-    """Σ_j φ''(δ_ij) u_i u_iᵀ per cell, u_i = (ê, s_i ê) (Gauss–Newton of S6).
+def surface_forces_and_hessian(r, n, l, params):
+    """−∂E_s/∂z, −∂E_s/∂n_z and the PSD-clipped (z, n_z) Hessian of E_s (S8–S11), per cell.
 
-    Args:
-      r, n: (N, 3); l: (N,); alive: (N,); pairs: (2, M) as in `energy`.
+    E_s,i depends on r_i only through z_i and on n_i only through n_z,i, so
+    its forces are (0, 0, F_z) and (0, 0, G_z); one forward-over-reverse
+    pass (``jax.jacfwd`` of ``jax.grad``) gives them with the Hessian.
 
-    Returns:
-      (N, 6, 6) PSD blocks in the coordinates (r, n), pN/μm etc.
+    Shapes: r, n (N, 3); l (N,).  Returns (F_z, G_z, h_zz, h_zn, h_nn), each
+    (N,): pN, pN·μm, pN/μm, pN, pN·μm.
     """
+    g = jax.grad(_surface_zn_energy(params))
+
+    def both(zn, ri, ni, li):
+        gi = g(zn, ri, ni, li)
+        return gi, gi
+
+    zn = jnp.stack([r[:, 2], n[:, 2]], -1)
+    H, grad = jax.vmap(jax.jacfwd(both, has_aux=True))(zn, r, n, l)
+    hzz, hzn, hnn = psd_2x2(H[:, 0, 0], H[:, 0, 1], H[:, 1, 1])
+    return -grad[:, 0], -grad[:, 1], hzz, hzn, hnn
+
+
+def _gn_weights(r, n, l, alive, params, pairs, closest):
+    """Per pair: mask, ends (i, j), φ''(δ), unit separation ê, arc positions s_i, s_j."""
     N = r.shape[0]
     i, j = pairs[0], pairs[1]
     valid = (i < N) & (j < N) & (i != j)
     ic, jc = jnp.minimum(i, N - 1), jnp.minimum(j, N - 1)
     valid = valid & alive[ic] & alive[jc]
+    ri, ni, li, rj, nj, lj = r[ic], n[ic], l[ic], r[jc], n[jc], l[jc]
+    if closest is None:
+        closest = jax.vmap(closest_parameters)(ri, ni, li, rj, nj, lj)
+    sig, tau = closest
+    si, sj = 0.5 * li * sig, 0.5 * lj * tau
+    d = (ri + si[:, None] * ni) - (rj + sj[:, None] * nj)
+    dist = jnp.sqrt(jnp.maximum(jnp.sum(d * d, -1), 1e-30))
+    e = d / dist[:, None]
+    delta = 2.0 * params.R - dist
+    w = 3.75 * params.E0 * jnp.sqrt(params.R) * _safe_sqrt(delta)  # φ''(δ), 0 if apart
+    w = jnp.where(valid, w, 0.0)
+    return ic, jc, w, e, si, sj
 
-    def one(ri, ni, li, rj, nj, lj):
-        sig, tau = closest_parameters(ri, ni, li, rj, nj, lj)
-        si, sj = 0.5 * li * sig, 0.5 * lj * tau
-        d = (ri + si * ni) - (rj + sj * nj)
-        dist = jnp.sqrt(jnp.maximum(d @ d, 1e-30))
-        e = d / dist
-        delta = 2.0 * params.R - dist
-        w = 3.75 * params.E0 * jnp.sqrt(params.R) * _safe_sqrt(delta)  # φ''(δ), 0 if apart
-        ui = jnp.concatenate([e, si * e])
-        uj = jnp.concatenate([e, sj * e])
-        return w * jnp.outer(ui, ui), w * jnp.outer(uj, uj)
 
-    Bi, Bj = jax.vmap(one)(r[ic], n[ic], l[ic], r[jc], n[jc], l[jc])
-    m = valid[:, None, None]
-    Bi, Bj = jnp.where(m, Bi, 0.0), jnp.where(m, Bj, 0.0)
-    out = jnp.zeros((N, 6, 6), r.dtype)
-    out = out.at[ic].add(Bi)
-    return out.at[jc].add(Bj)
+def contact_gn_blocks(r, n, l, alive, params, pairs, closest=None):
+    """Σ_j φ''(δ_ij) u_i u_iᵀ per cell, u_i = (ê, s_i ê) (Gauss–Newton of S6).
+
+    Args:
+      r, n: (N, 3); l: (N,); alive: (N,); pairs: (2, M) as in `energy`;
+      closest: optional (σ*, τ*) from `energy.pair_closest`.
+
+    Returns:
+      (N, 6, 6) PSD blocks in the coordinates (r, n), pN/μm etc.
+    """
+    S = contact_gn_sums(r, n, l, alive, params, pairs, closest)
+    blocks = [[_sym3(S[:, a]) for a in (0, 1)], [_sym3(S[:, 1]), _sym3(S[:, 2])]]
+    return jnp.concatenate([jnp.concatenate(row, -1) for row in blocks], -2)
+
+
+_SYM = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+
+
+def _sym3(v):
+    """(N, 6) packed symmetric (xx, xy, xz, yy, yz, zz) → (N, 3, 3)."""
+    k = {(a, b): m for m, (a, b) in enumerate(_SYM)}
+    return jnp.stack([jnp.stack([v[:, k[tuple(sorted((a, b)))]] for b in range(3)], -1)
+                      for a in range(3)], -2)
+
+
+def contact_gn_sums(r, n, l, alive, params, pairs, closest=None):
+    """The Gauss–Newton blocks of `contact_gn_blocks` in packed form, (N, 3, 6).
+
+    Since u_i u_iᵀ = [[êêᵀ, s_i êêᵀ], [s_i êêᵀ, s_i² êêᵀ]], the 6×6 block of
+    cell i is fixed by S_k = Σ_j φ''(δ_ij) s_i^k êêᵀ, k = 0, 1, 2 (the rr, rn
+    and nn blocks); ``out[:, k]`` holds S_k's six entries (xx, xy, xz, yy, yz,
+    zz).  18 numbers per cell and pair end instead of 36.
+    """
+    N = r.shape[0]
+    ic, jc, w, e, si, sj = _gn_weights(r, n, l, alive, params, pairs, closest)
+    ee = jnp.stack([e[:, a] * e[:, b] for a, b in _SYM], -1)  # (M, 6)
+    wee = w[:, None] * ee
+
+    def moments(s):
+        return jnp.stack([wee, s[:, None] * wee, (s * s)[:, None] * wee], 1)  # (M, 3, 6)
+
+    out = jnp.zeros((N, 3, 6), r.dtype)
+    out = out.at[ic].add(moments(si))
+    return out.at[jc].add(moments(sj))
