@@ -15,6 +15,7 @@ Modules, one per piece of physics:
   stiffness  per-cell stiffness blocks for the semi-implicit step
   colony     the jitted colony step (mechanics, removal, growth, division)
   neighbors  jax-md neighbour lists with parked empty slots
+  contacts   the contact list pruned from them, kept valid inside jit
   stability  single-cell thresholds p_t, τ_t (S27–S42) from the same energy
   continuum  the two-fluid continuum model (S43–S98)
 Host side: config (TOML with units), run (chunks, capacity growth, files),

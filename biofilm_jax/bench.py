@@ -5,7 +5,8 @@ horizontal cells of random length and slightly random orientation, as in a
 growing colony), for each dtype and scheme: compile time (first call, alone),
 then the median of ``repeats`` timed chunks of ``steps`` steps (with
 ``block_until_ready``), reported as ms per step, cell-steps per second and
-wall time per simulated minute at the config's dt.
+wall time per simulated minute at the config's dt; also the jax-md pairs, the
+listed contacts (`contacts`) and the prunes in the last chunk.
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ def bench(sizes=(100, 1000, 5000), dtypes=("float32", "float64"), schemes=("semi
 
     rows = []
     out(f"{'cells':>6} {'dtype':>8} {'scheme':>14} {'compile/s':>9} {'ms/step':>8} "
-        f"{'cell-steps/s':>12} {'s per sim-min':>13} {'pairs':>8}")
+        f"{'cell-steps/s':>12} {'s per sim-min':>13} {'pairs':>8} {'contacts':>8} {'prunes':>6}")
     for dtype_name in dtypes:
         if dtype_name == "float64":
             jax.config.update("jax_enable_x64", True)
@@ -81,15 +82,18 @@ def bench(sizes=(100, 1000, 5000), dtypes=("float32", "float64"), schemes=("semi
                 times = []
                 for _ in range(repeats):
                     t0 = time.perf_counter()
-                    c1, _ = run.chunk(carry, steps)
+                    c1, ps = run.chunk(carry, steps)
                     jax.block_until_ready(c1.cells.r)
                     times.append(time.perf_counter() - t0)
                 per_step = float(np.median(times)) / steps
-                pairs = int(np.sum(np.asarray(run.nbrs.idx[0]) < cap))
+                pairs = int(np.sum(np.asarray(ps.nbrs.idx[0]) < cap))
+                contacts = int(np.sum(np.asarray(ps.contacts.pairs[0]) < cap))
                 row = dict(cells=m, dtype=dtype_name, scheme=scheme, compile_s=compile_s - per_step * steps,
                            ms_per_step=1e3 * per_step, cell_steps_per_s=m / per_step,
-                           s_per_sim_min=per_step * 60.0 / cfg.run.dt, pairs=pairs, dt=cfg.run.dt)
+                           s_per_sim_min=per_step * 60.0 / cfg.run.dt, pairs=pairs, contacts=contacts,
+                           prunes=int(ps.contacts.n_prunes), dt=cfg.run.dt)
                 rows.append(row)
                 out(f"{m:6d} {dtype_name:>8} {scheme:>14} {row['compile_s']:9.2f} {row['ms_per_step']:8.3f} "
-                    f"{row['cell_steps_per_s']:12.3g} {row['s_per_sim_min']:13.3f} {pairs:8d}")
+                    f"{row['cell_steps_per_s']:12.3g} {row['s_per_sim_min']:13.3f} {pairs:8d} {contacts:8d} "
+                    f"{row['prunes']:6d}")
     return rows

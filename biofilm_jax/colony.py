@@ -180,8 +180,7 @@ def _adaptive_mechanics(cells: CellState, ps, params, dt, h, opts: StepOptions):
     at 2h and at what is left of dt.  The authors of the seed used RKF45 with
     an absolute tolerance of 1e-4 R, held to the explicit stability limit;
     here the stiff per-cell modes are implicit, so h follows the accuracy.
-    The pair list ``ps`` is refreshed before every attempt and told every
-    accepted substep's motion (`contacts`).
+    The pair list ``ps`` is refreshed (re-pruned if needed) before every attempt.
 
     Returns (r, n, ps, move (N,) summed over accepted substeps, h_next,
     n_attempts, failed).
@@ -213,7 +212,7 @@ def _adaptive_mechanics(cells: CellState, ps, params, dt, h, opts: StepOptions):
         r = jnp.where(ok, r_new, r)
         n = jnp.where(ok, n_new, n)
         t_done = jnp.where(ok, t_done + h, t_done)
-        return r, n, ps.moved(step_move), t_done, h * factor, k + 1, move + step_move
+        return r, n, ps, t_done, h * factor, k + 1, move + step_move
 
     zero = jnp.zeros((), c0.r.dtype)
     r, n, ps, t_done, h, k, move = jax.lax.while_loop(
@@ -245,7 +244,6 @@ def colony_step(carry: SimCarry, ps, params, dt, key, opts: StepOptions):
     else:
         ps, pairs = ps.refresh(c, params)
         r, n, move = mechanics_step(c, pairs, params, dt, opts.scheme)
-        ps = ps.moved(move)
         extra = dict(h=carry.h, n_substeps=carry.n_substeps, n_failed=carry.n_failed)
     alive = c.alive
     t = carry.t + dt
@@ -271,9 +269,8 @@ def colony_step(carry: SimCarry, ps, params, dt, key, opts: StepOptions):
 
     ps = ps.dropped(alive)
 
-    # --- growth, exact S4 (each end moves out by Δℓ/2) ---
+    # --- growth, exact S4 ---
     l = jnp.where(alive, grow_length(c.l, c.alpha, dt, params.R), c.l)
-    ps = ps.moved(0.5 * (l - c.l))
 
     # --- division into free slots ---
     dividing = alive & (l >= params.l_div)
@@ -318,7 +315,7 @@ def colony_step(carry: SimCarry, ps, params, dt, key, opts: StepOptions):
     )
     cells = CellState(r=r_new, n=n_new_arr, l=l_new, alpha=alpha, alive=alive_new, id=ids,
                       parent=parent, t_birth=t_birth)
-    ps = ps.divided(ok, target)
+    ps = ps.divided(ok, target, (r, n, l), cells)
     return SimCarry(cells=cells, t=t, next_id=carry.next_id + 2 * n_new, n_removed=n_removed,
                     n_divisions=carry.n_divisions + n_new, slot_overflow=overflow,
                     max_move=jnp.maximum(carry.max_move, jnp.max(move)), events=ev, **extra), ps

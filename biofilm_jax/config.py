@@ -108,7 +108,7 @@ class RunConfig:
     seed: int = 0
     dtype: str = "float64"
     capacity: int = 0
-    skin: float = 0.5
+    skin: float = 1.0
     division_angle_sd: float = 0.05
     tol: float = 1e-3
     max_substeps: int = 1000
@@ -133,7 +133,7 @@ _RUN_KEYS = {  # key → (field, factor, kind)
     "frame_interval_s": ("frame_interval", 1.0, "pos"), "frame_interval_min": ("frame_interval", 60.0, "pos"),
     "checkpoint_every": ("checkpoint_every", 1, "posint"),
     "seed": ("seed", 1, "int"), "capacity": ("capacity", 1, "nonnegint"),
-    "skin_um": ("skin", 0.5, "pos"),
+    "skin_um": ("skin", 1.0, "pos"),
     "division_angle_sd_rad": ("division_angle_sd", 1.0, "nonneg"),
     "tol_R": ("tol", 1.0, "pos"),
     "max_substeps": ("max_substeps", 1, "posint"),

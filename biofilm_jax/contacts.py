@@ -11,9 +11,14 @@ Verlet list of *segments* — built from the jax-md list:
 
 and kept valid by a bound on how far each cell's centre line has moved:
 
-* after a prune, every point of cell i's centre line stays within b_i of the
-  centre line it had at the prune, with b_i accumulated per step as
-  |Δr| + (ℓ/2)|Δn| + Δℓ/2 (rigid motion plus growth at both ends);
+* every point of cell i's centre line lies within
+      b_i = b0_i + |r_i − r0_i| + (ℓ_i/2)|n_i − n0_i| + (ℓ_i − ℓ0_i)/2
+  of the centre line (r0_i, n0_i, ℓ0_i) it had at the prune (the point at s
+  is within |Δr| + |s||Δn| of the point at s clipped to ±ℓ0/2, which is
+  within (ℓ − ℓ0)/2 of it: cells only grow); b0 = 0 after a prune.  The bound
+  uses the *net* displacement, not the path: a cell that jitters in place
+  (vertical neighbours whose closest points jump between ends as they pass
+  through parallel) does not force prunes;
 * an unlisted pair had d_ij ≥ 2R + s, so now d_ij ≥ 2R + s − b_i − b_j, and
   it cannot touch while 2 max_i b_i < s: the list is re-pruned (and the jax-md
   list updated first) as soon as that fails;
@@ -21,8 +26,10 @@ and kept valid by a bound on how far each cell's centre line has moved:
   slot; both centre lines lie *inside* the mother's, so each daughter's
   contacts are among the mother's listed pairs (plus the pair of sisters):
   the list gets, for every listed pair (m, j) of a dividing mother m, the pair
-  (b, j) — (b_m, b_j) too if j divides as well — and (m, b); the daughters
-  inherit b_m.  So a division costs no prune;
+  (b, j) — (b_m, b_j) too if j divides as well — and (m, b).  Each
+  daughter's reference becomes its own birth state, with b0 = b_m plus
+  (ℓ_d/2)|n_d − n_m| for the random in-plane turn it is born with.  So a
+  division costs no prune;
 * a removed cell's pairs are dropped (its slot may be reused by a daughter).
 
 Every listed pair is evaluated exactly (extra pairs contribute zero), so the
@@ -54,7 +61,8 @@ class ContactList:
     Attributes:
       pairs: (2, P) int32 slot indices; unused entries hold N (the capacity).
       count: int32, entries [0, count) are in use (some may be dropped, = N).
-      drift: (N,) μm, bound b_i on the motion of cell i's centre line since the prune.
+      r_ref, n_ref, l_ref: (N, 3), (N, 3), (N,) reference state of each slot
+        (at the prune, or at birth); b0: (N,) μm, bound at the reference.
       stale: bool, force a prune before the next force evaluation.
       overflow: bool, a prune found more than P pairs (the host grows P).
       n_prunes: int32, prunes so far in this chunk (diagnostics).
@@ -62,7 +70,10 @@ class ContactList:
 
     pairs: Any
     count: Any
-    drift: Any
+    r_ref: Any
+    n_ref: Any
+    l_ref: Any
+    b0: Any
     stale: Any
     overflow: Any
     n_prunes: Any
@@ -71,11 +82,20 @@ class ContactList:
     def size(self) -> int:
         return self.pairs.shape[1]
 
+    def bound(self, r, n, l):
+        """b_i (μm): how far any point of each centre line may be from the listed geometry."""
+        dr = r - self.r_ref
+        dn = n - self.n_ref
+        return (self.b0 + jnp.sqrt(jnp.sum(dr * dr, -1)) + 0.5 * l * jnp.sqrt(jnp.sum(dn * dn, -1))
+                + 0.5 * (l - self.l_ref))
+
 
 def empty_contacts(capacity: int, size: int, dtype) -> ContactList:
     """An empty, stale list (the first step prunes it)."""
+    z3 = jnp.zeros((capacity, 3), dtype)
+    z = jnp.zeros((capacity,), dtype)
     return ContactList(pairs=jnp.full((2, size), capacity, jnp.int32), count=jnp.int32(0),
-                       drift=jnp.zeros((capacity,), dtype), stale=jnp.asarray(True),
+                       r_ref=z3, n_ref=z3, l_ref=z, b0=z, stale=jnp.asarray(True),
                        overflow=jnp.asarray(False), n_prunes=jnp.int32(0))
 
 
@@ -95,7 +115,7 @@ def segment_distances(r, n, l, alive, pairs):
 def prune(candidates, r, n, l, alive, R, skin, size: int, n_prunes):
     """Contact list of the candidate pairs (jax-md idx, (2, M)) with d_ij < 2R + skin.
 
-    Returns a fresh `ContactList` of ``size`` entries, drift 0; ``overflow``
+    Returns a fresh `ContactList` of ``size`` entries, referenced to the current state; ``overflow``
     when more pairs qualify than fit (those beyond ``size`` are not listed).
     """
     N = r.shape[0]
@@ -110,13 +130,15 @@ def prune(candidates, r, n, l, alive, R, skin, size: int, n_prunes):
     pairs = pairs.at[0, slot].set(ic.astype(jnp.int32), mode="drop")
     pairs = pairs.at[1, slot].set(jc.astype(jnp.int32), mode="drop")
     count = jnp.sum(keep, dtype=jnp.int32)
-    return ContactList(pairs=pairs, count=jnp.minimum(count, size), drift=jnp.zeros_like(l),
-                       stale=jnp.asarray(False), overflow=count > size, n_prunes=n_prunes + 1)
+    return ContactList(pairs=pairs, count=jnp.minimum(count, size), r_ref=r, n_ref=n, l_ref=l,
+                       b0=jnp.zeros_like(l), stale=jnp.asarray(False), overflow=count > size,
+                       n_prunes=n_prunes + 1)
 
 
-def needs_prune(cl: ContactList, skin):
-    """True when the list may miss a contact: 2 max b_i ≥ skin, or it is stale."""
-    return cl.stale | (2.0 * jnp.max(cl.drift) >= skin)
+def needs_prune(cl: ContactList, cells, skin):
+    """True when the list may miss a contact (2 max b_i ≥ skin over live cells), or is stale."""
+    b = jnp.where(cells.alive, cl.bound(cells.r, cells.n, cells.l), 0.0)
+    return cl.stale | (2.0 * jnp.max(b) >= skin)
 
 
 def drop_dead(cl: ContactList, alive) -> ContactList:
@@ -128,13 +150,18 @@ def drop_dead(cl: ContactList, alive) -> ContactList:
     return dataclasses.replace(cl, pairs=jnp.where(ok[None], cl.pairs, N))
 
 
-def add_division_pairs(cl: ContactList, divided, target) -> ContactList:
-    """Pairs of the new daughters (slot ``target[m]`` for each mother m that ``divided``).
+def add_division_pairs(cl: ContactList, divided, target, before, after) -> ContactList:
+    """Pairs and references of the new daughters (module docstring).
+
+    Args:
+      divided: (N,) bool, mothers that divided; target: (N,) int, slot of
+        daughter b (daughter a takes the mother's slot).
+      before: (r, n, l) of the mothers just before division; after: the
+        `CellState` after division.
 
     For a listed (i, j): (t_i, j) if i divided, (i, t_j) if j divided, (t_i, t_j)
-    if both; and (m, t_m) for every division.  Daughters inherit their
-    mother's drift.  Entries that do not fit are not written and the list is
-    marked stale (a prune at the next step finds them).
+    if both; and (m, t_m) for every division.  Entries that do not fit are not
+    written and the list is marked stale (a prune at the next step finds them).
     """
     N = divided.shape[0]
     P = cl.size
@@ -154,9 +181,23 @@ def add_division_pairs(cl: ContactList, divided, target) -> ContactList:
     slot = jnp.where(flags, cl.count + rank, P)
     pairs = cl.pairs.at[0, slot].set(a, mode="drop").at[1, slot].set(b, mode="drop")
     total = cl.count + jnp.sum(flags, dtype=jnp.int32)
-    drift = cl.drift.at[jnp.where(divided, target, N)].set(cl.drift, mode="drop")
-    return dataclasses.replace(cl, pairs=pairs, count=jnp.minimum(total, P), drift=drift,
-                               stale=cl.stale | (total > P))
+
+    # references: each daughter's birth state, with its mother's bound plus its turn
+    r_m, n_m, l_m = before
+    b_m = cl.bound(r_m, n_m, l_m)
+    tgt = jnp.where(divided, target, N)
+
+    def at_daughters(x):  # the mother's value at both daughters' slots
+        return jnp.where(divided.reshape((N,) + (1,) * (x.ndim - 1)), x, 0).at[tgt].set(x, mode="drop")
+
+    born = divided.at[tgt].set(True, mode="drop")
+    dn = after.n - at_daughters(n_m)
+    turn = 0.5 * after.l * jnp.sqrt(jnp.sum(dn * dn, -1))
+    live = born[:, None]
+    return dataclasses.replace(
+        cl, pairs=pairs, count=jnp.minimum(total, P), stale=cl.stale | (total > P),
+        r_ref=jnp.where(live, after.r, cl.r_ref), n_ref=jnp.where(live, after.n, cl.n_ref),
+        l_ref=jnp.where(born, after.l, cl.l_ref), b0=jnp.where(born, at_daughters(b_m) + turn, cl.b0))
 
 
 @jax.tree_util.register_dataclass
@@ -169,13 +210,10 @@ class DensePairs:
     def refresh(self, cells, params):
         return self, self.pairs
 
-    def moved(self, move):
-        return self
-
     def dropped(self, alive):
         return self
 
-    def divided(self, ok, target):
+    def divided(self, ok, target, before, after):
         return self
 
 
@@ -212,15 +250,11 @@ class ListedPairs:
             cl = dataclasses.replace(cl, overflow=cl.overflow | s.contacts.overflow)
             return dataclasses.replace(s, nbrs=nbrs, contacts=cl)
 
-        s = jax.lax.cond(needs_prune(self.contacts, self.skin), redo, lambda s: s, self)
+        s = jax.lax.cond(needs_prune(self.contacts, cells, self.skin), redo, lambda s: s, self)
         return s, s.contacts.pairs
-
-    def moved(self, move):
-        cl = self.contacts
-        return dataclasses.replace(self, contacts=dataclasses.replace(cl, drift=cl.drift + move))
 
     def dropped(self, alive):
         return dataclasses.replace(self, contacts=drop_dead(self.contacts, alive))
 
-    def divided(self, ok, target):
-        return dataclasses.replace(self, contacts=add_division_pairs(self.contacts, ok, target))
+    def divided(self, ok, target, before, after):
+        return dataclasses.replace(self, contacts=add_division_pairs(self.contacts, ok, target, before, after))

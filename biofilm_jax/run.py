@@ -33,6 +33,12 @@ __all__ = ["simulate", "resume", "RunResult", "initial_carry", "summarize_cells"
 MAX_MOVE = 2.0
 
 
+#: jax-md's own skin (dr_threshold, μm).  The jax-md list is consulted only when the
+#: contact list is re-pruned — by then a division has almost always moved a cell by
+#: ~1 μm, so it is rebuilt anyway — and a small skin keeps its bins and rebuilds small.
+JAXMD_SKIN = 0.05
+
+
 class StepTooLargeError(FloatingPointError):
     """A cell moved more than MAX_MOVE·R in one step: dt is too large to be trusted."""
 
@@ -144,7 +150,7 @@ class _Run:
         alive = np.asarray(c.alive)
         xy = np.asarray(c.r)[alive, :2]
         centre = self.centre if hasattr(self, "centre") else None
-        self.grid = NeighborGrid.build(xy, c.capacity, self.cutoff, self.skin, centre=centre)
+        self.grid = NeighborGrid.build(xy, c.capacity, self.cutoff, JAXMD_SKIN, centre=centre)
         self.centre = self.grid.centre  # the colony's origin stays put for the whole run
         self.allocate(carry)
 
@@ -303,7 +309,7 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
         for name in ("pairs_per_slot", "contacts_per_slot", "cell_capacity"):
             if name in attrs:
                 setattr(run, name, int(attrs[name]))
-        run.grid = NeighborGrid.restore(arrays, run.cutoff, run.skin)
+        run.grid = NeighborGrid.restore(arrays, run.cutoff, JAXMD_SKIN)
         run.centre = run.grid.centre
         run.allocate(carry)
 

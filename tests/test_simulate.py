@@ -142,6 +142,24 @@ def test_step_too_large_is_a_clear_error(tmp_path):
     assert RunFile(path).n_frames >= 1  # readable, frames up to the failure
 
 
+def test_blowup_locator_names_time_quantity_and_cell():
+    """A chunk that produces a non-finite state is replayed step by step: the error names
+    the first bad step's time, the quantity and the cell by id (here a cell whose
+    height is made NaN at t = 0 gives NaN positions at the first step, t = dt)."""
+    from biofilm_jax.integrate import NonFiniteStateError
+    from biofilm_jax.run import _Run, _locate_blowup
+
+    cfg = cfg_for("full3d", capacity=8)
+    cfg = dataclasses.replace(cfg, init=dataclasses.replace(cfg.init, n_cells=3, spacing=2.2))
+    key = jax.random.PRNGKey(0)
+    carry = initial_carry(cfg, jnp.float64, 8, key)
+    run = _Run(cfg, jnp.float64, key)
+    run.regrid(carry)
+    bad = dataclasses.replace(carry, cells=carry.cells.replace(r=carry.cells.r.at[1, 2].set(jnp.nan)))
+    with pytest.raises(NonFiniteStateError, match=r"non-finite r\S* = nan of cell id 1 at t = 2 s"):
+        _locate_blowup(run, bad, 5, 0.0)
+
+
 def few_cell_carry(dtype=jnp.float64, mode="full3d"):
     cfg = cfg_for(mode)
     cfg = dataclasses.replace(cfg, init=dataclasses.replace(cfg.init, n_cells=3, spacing=2.2))
