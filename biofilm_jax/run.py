@@ -389,7 +389,7 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
             speed = (float(carry.t) - t_start) / 60.0 / max(1e-9, time.perf_counter() - wall0)
             bar.set_postfix_str(f"{s['n_alive']} cells, {int(carry.n_removed)} removed, "
                                 f"vertical {100 * s['vertical_fraction']:.0f}%, {speed:.1f} sim-min/s")
-            bar.update(round(k * dt / 3600, 4))
+            bar.update(min(bar.total, round(float(carry.t) / 3600, 4)) - bar.n)  # no drift of rounding
             written += 1
             if stop_after_frames is not None and written >= stop_after_frames:
                 break
