@@ -4,9 +4,10 @@ Pairs are found from the cells' in-plane centres (x, y): two cells can touch
 only if their centre distance is below ℓ_i/2 + ℓ_j/2 + 2R ≤ ℓ_max + 2R, and
 the in-plane distance is never larger than the 3D one, so a 2D list with
 cutoff 2R + ℓ_max is a (slightly larger) superset of the contacts, also for
-stacked cells in full 3D.  The list is jax-md's ``OrderedSparse`` format:
-an int array (2, M) of pairs i < j, padded with the index N, which is what
-`energy.total_energy` takes as ``pairs``.
+stacked cells in full 3D; the run uses 2R + ℓ_max + s, so that it holds every
+pair the contact list (`contacts`, skin s) is pruned from.  The list is
+jax-md's ``OrderedSparse`` format: an int array (2, M) of pairs i < j, padded
+with the index N, which is what `energy.total_energy` takes as ``pairs``.
 
 jax-md has no mask: empty slots are *parked* on a lattice of their own in a
 band of the box beside the colony, spaced by more than the cutoff (so no
