@@ -210,3 +210,39 @@ def test_vmap_over_l0_is_one_compiled_call():
     assert batched.shape == (3, 8)
     for k in range(3):
         assert np.allclose(np.asarray(batched[k]), np.asarray(jax.jit(final_nz)(l0s[k])), atol=1e-12)
+
+
+def test_adaptive_scheme_meets_its_tolerance():
+    """The "adaptive" scheme (error-controlled substeps) against a converged reference.
+
+    Three pressed, tilted quasi-3D cells relax for 6 s (tilt relaxation time
+    η0/(3E) ≈ 2.3 s; they move by ≈ 0.02 μm). Reference: semi-implicit
+    Euler at dt = 0.01 s and 0.005 s, Richardson-extrapolated (first-order
+    scheme: q ≈ 2 q_{dt/2} − q_dt, error O(dt²)). The adaptive run takes 3
+    steps of 2 s with tol = 1e-4 R; each accepted substep's local error is
+    below tol·R, so the global error is bounded by (substeps) × tol × R.
+    """
+    cfg, carry, key = few_cell_carry(mode="quasi3d")
+    p = cfg.params.astype(jnp.float64)
+    run = jax.jit(simulate_dense, static_argnames=("n_steps", "opts"))
+
+    def final(scheme, dt, n, **kw):
+        c = dataclasses.replace(carry, h=jnp.asarray(dt, jnp.float64))
+        return run(c, p, jnp.asarray(dt, jnp.float64), key, n_steps=n,
+                   opts=StepOptions(mode="quasi3d", scheme=scheme, **kw))
+
+    a = final("semi_implicit", 0.01, 600)
+    b = final("semi_implicit", 0.005, 1200)
+    ref = 2.0 * b.cells.r - a.cells.r
+    ad = final("adaptive", 2.0, 3, tol=1e-4, max_substeps=1000)
+    live = np.asarray(carry.cells.alive)
+    motion = np.abs(np.asarray(ref - carry.cells.r)[live]).max()
+    assert motion > 0.01  # the cells did move (≈ 0.02 μm)
+    assert int(ad.n_failed) == 0
+    k = int(ad.n_substeps)
+    assert 3 <= k < 1000
+    err = np.abs(np.asarray(ad.cells.r - ref)[live]).max()
+    assert err <= k * 1e-4 * float(p.R), (err, k)
+    # and it is not trivially loose: the first-order step at the same 2 s is much worse
+    coarse = final("semi_implicit", 2.0, 3)
+    assert np.abs(np.asarray(coarse.cells.r - ref)[live]).max() > 3 * err
