@@ -56,18 +56,21 @@ def test_bookkeeping_every_frame(small_run):
 def test_capacity_growth_loses_nothing_and_changes_nothing(small_run, tmp_path):
     """The run above started at capacity 4 and grew several times (chunks redone, the
     neighbour list re-allocated each time); a run with enough capacity from the start
-    must give the same cells.  (Not bit for bit: the neighbour grid, hence the order
-    in which pair forces are summed, depends on the capacity; the difference stays
-    at round-off level over this window.)"""
+    must give the same cells.  Slots are filled lowest first in both, so the same cell
+    sits in the same slot; what differs is the compiled program (array sizes, hence
+    XLA's fusion and the order of the jax-md pairs), so agreement is to round-off:
+    measured 6e-14 μm over this window in float64, asserted below 1e-11."""
     cfg, _, res = small_run
     big = simulate(dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, capacity=512)),
                    None, progress=False)
     a, b = res.cells, big.cells
     assert sorted(a["id"]) == sorted(b["id"])
     ia, ib = np.argsort(a["id"]), np.argsort(b["id"])
-    assert np.allclose(a["r"][ia], b["r"][ib], atol=1e-8)
-    assert np.allclose(a["n"][ia], b["n"][ib], atol=1e-8)
-    assert np.allclose(a["l"][ia], b["l"][ib], rtol=1e-12)
+    for k in ("parent", "t_birth", "alpha"):
+        np.testing.assert_array_equal(a[k][ia], b[k][ib], err_msg=k)
+    np.testing.assert_allclose(a["r"][ia], b["r"][ib], rtol=0, atol=1e-11)
+    np.testing.assert_allclose(a["n"][ia], b["n"][ib], rtol=0, atol=1e-11)
+    np.testing.assert_allclose(a["l"][ia], b["l"][ib], rtol=1e-12)
 
 
 def test_same_seed_same_frames_and_other_seed_differs(small_run):
