@@ -145,27 +145,38 @@ def mechanics_forces(cells: CellState, pairs, params, stiffness: bool = True):
     return F, G, S, (hzz, hzn, hnn)
 
 
+def _mechanics_terms(cells: CellState, pairs, params, scheme: str):
+    """Everything a step of `scheme` needs from the state: forces, friction, stiffness."""
+    if scheme not in ("euler", "semi_implicit"):
+        raise ValueError(f"scheme = {scheme!r} is not allowed: must be 'semi_implicit' or 'euler'")
+    F, G, S, surface = mechanics_forces(cells, pairs, params, stiffness=scheme == "semi_implicit")
+    K = friction_coefficients(cells.r, cells.n, cells.l, params)
+    kappa = jnp.maximum(jnp.sum(cells.n * G, -1), 0.0)  # curvature of |n| = 1
+    return F, G, K, S, surface, kappa
+
+
+def _displace(cells: CellState, terms, dt, scheme: str):
+    """(r, n, move) after a step of dt from the state's `_mechanics_terms`."""
+    r, n, l, alive = cells.r, cells.n, cells.l, cells.alive
+    F, G, K, S, surface, kappa = terms
+    if scheme == "euler":
+        rdot, ndot = velocities(F, G, n, K)
+        dr, dn = dt * rdot, dt * ndot
+    else:
+        dr, dn = implicit_displacements_packed(F, G, n, K, S, surface, kappa, dt, alive)
+    live = alive[:, None]
+    r = jnp.where(live, r + dr, r)
+    n = jnp.where(live, advance_orientation(n, dn, 1.0), n)
+    return r, n, jnp.where(alive, _cell_move(dr, dn, l), 0.0)
+
+
 def mechanics_step(cells: CellState, pairs, params, dt, scheme: str):
     """Positions and orientations after one mechanics step (see module docstring).
 
     Returns (r, n, move) with move (N,) the largest displacement of any point
     of each cell (μm; 0 for empty slots).
     """
-    r, n, l, alive = cells.r, cells.n, cells.l, cells.alive
-    if scheme not in ("euler", "semi_implicit"):
-        raise ValueError(f"scheme = {scheme!r} is not allowed: must be 'semi_implicit' or 'euler'")
-    F, G, S, surface = mechanics_forces(cells, pairs, params, stiffness=scheme == "semi_implicit")
-    K = friction_coefficients(r, n, l, params)
-    if scheme == "euler":
-        rdot, ndot = velocities(F, G, n, K)
-        dr, dn = dt * rdot, dt * ndot
-    else:
-        kappa = jnp.maximum(jnp.sum(n * G, -1), 0.0)  # curvature of |n| = 1
-        dr, dn = implicit_displacements_packed(F, G, n, K, S, surface, kappa, dt, alive)
-    live = alive[:, None]
-    r = jnp.where(live, r + dr, r)
-    n = jnp.where(live, advance_orientation(n, dn, 1.0), n)
-    return r, n, jnp.where(alive, _cell_move(dr, dn, l), 0.0)
+    return _displace(cells, _mechanics_terms(cells, pairs, params, scheme), dt, scheme)
 
 
 def _adaptive_mechanics(cells: CellState, ps, params, dt, h, opts: StepOptions):
@@ -198,8 +209,9 @@ def _adaptive_mechanics(cells: CellState, ps, params, dt, h, opts: StepOptions):
         h = jnp.minimum(h, dt - t_done)
         c = c0.replace(r=r, n=n)
         ps, pairs = ps.refresh(c, params)
-        r1, n1, _ = mechanics_step(c, pairs, params, h, "semi_implicit")
-        rh, nh, _ = mechanics_step(c, pairs, params, 0.5 * h, "semi_implicit")
+        terms = _mechanics_terms(c, pairs, params, "semi_implicit")  # shared by h and h/2
+        r1, n1, _ = _displace(c, terms, h, "semi_implicit")
+        rh, nh, _ = _displace(c, terms, 0.5 * h, "semi_implicit")
         r2, n2, _ = mechanics_step(c.replace(r=rh, n=nh), pairs, params, 0.5 * h, "semi_implicit")
         err_cell = _cell_move(r2 - r1, n2 - n1, c0.l)
         err = jnp.max(jnp.where(c0.alive, err_cell, 0.0)) / R
