@@ -76,6 +76,7 @@ class NeighborGrid:
     fns: object
     region: float  # half-width of the colony region around the centre (μm)
     centre: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
+    capacity_multiplier: float = 1.5  # jax-md's headroom on the fullest bin
 
     @staticmethod
     def build(xy_alive: np.ndarray, capacity: int, cutoff: float, skin: float,
@@ -110,7 +111,7 @@ class NeighborGrid:
         origin = np.array([half, half]) - centre
         fns = _neighbor_fns(tuple(box.tolist()), cutoff, skin, capacity_multiplier)
         return NeighborGrid(cutoff=cutoff, skin=skin, origin=origin, box=box, park=park, fns=fns,
-                            region=half, centre=centre)
+                            region=half, centre=centre, capacity_multiplier=capacity_multiplier)
 
     def to_arrays(self) -> dict:
         """The layout as arrays, for a checkpoint (see `restore`)."""
@@ -124,7 +125,8 @@ class NeighborGrid:
         return NeighborGrid(cutoff=cutoff, skin=skin, origin=np.asarray(arrays["grid_origin"]), box=box,
                             park=np.asarray(arrays["grid_park"]),
                             fns=_neighbor_fns(tuple(box.tolist()), cutoff, skin, capacity_multiplier),
-                            region=float(arrays["grid_region"]), centre=np.asarray(arrays["grid_centre"]))
+                            region=float(arrays["grid_region"]), centre=np.asarray(arrays["grid_centre"]),
+                            capacity_multiplier=capacity_multiplier)
 
     def positions(self, r, alive):
         """(capacity, 2) positions fed to jax-md: live cells in the box, empty slots parked.
@@ -145,13 +147,21 @@ class NeighborGrid:
         closure is static) is not recompiled for every new list.
         """
         pos = self.positions(r, alive)
-        nb = self.fns.allocate(pos)
-        if nb.cell_list_capacity is not None and nb.cell_list_capacity < min_cell_capacity:
-            nb = self.fns.allocate(pos, extra_capacity=min_cell_capacity - nb.cell_list_capacity)
+        # jax-md sizes its bins as (1.5 ×) the fullest bin; top that up to the minimum
+        # here, in one allocation (each one runs op by op, about a second)
+        extra = max(0, min_cell_capacity - int(self.fullest_bin(pos) * self.capacity_multiplier))
+        nb = self.fns.allocate(pos, extra_capacity=extra)
         if nb.cell_list_fn is not None:
             key = (tuple(self.box.tolist()), self.cutoff, self.skin, nb.cell_list_capacity)
             nb = dataclasses.replace(nb, cell_list_fn=_CELL_LIST_FNS.setdefault(key, nb.cell_list_fn))
         return nb
+
+    def fullest_bin(self, pos) -> int:
+        """Most positions in one bin of jax-md's cell list (its bins: box / ⌊box / (cutoff + skin)⌋)."""
+        pos = np.asarray(pos, float)
+        per_side = np.floor(self.box / (self.cutoff + self.skin)).astype(int)
+        idx = np.mod(np.floor(pos / (self.box / per_side)).astype(int), per_side)
+        return int(np.unique(idx[:, 0] * per_side[1] + idx[:, 1], return_counts=True)[1].max())
 
     @staticmethod
     def overflows(nbrs) -> tuple[bool, bool]:
