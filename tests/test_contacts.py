@@ -180,3 +180,22 @@ def test_contact_list_run_follows_the_all_pairs_run():
     d = np.asarray(segment_distances(a.r, a.n, a.l, a.alive, ps.contacts.pairs))
     listed_ok = np.asarray(ps.contacts.pairs[0]) < a.capacity
     assert int(np.sum(listed_ok & (d < 2 * float(cfg.params.R)))) >= 20
+
+
+def test_contact_list_run_follows_the_all_pairs_run_adaptive():
+    """The same with the "adaptive" scheme, which re-checks the list before every substep."""
+    cfg, carry = dividing_colony()
+    cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, scheme="adaptive", tol=1e-3))
+    run = _Run(cfg, jnp.float64, jax.random.PRNGKey(0))
+    run.regrid(carry)
+    n_steps = 40
+    listed, ps = run.chunk(carry, n_steps)
+    dense = jax.jit(simulate_dense, static_argnames=("n_steps", "opts"))(
+        carry, run.params, jnp.asarray(2.0), run.key, n_steps=n_steps, opts=run.opts)
+    assert int(listed.n_substeps) > n_steps and int(listed.n_failed) == 0
+    assert int(listed.n_substeps) == int(dense.n_substeps)
+    assert int(listed.n_divisions) >= 1 and int(listed.n_removed) == 1
+    alive = np.asarray(listed.cells.alive)
+    np.testing.assert_array_equal(alive, np.asarray(dense.cells.alive))
+    np.testing.assert_allclose(np.asarray(listed.cells.r)[alive], np.asarray(dense.cells.r)[alive], atol=1e-9)
+    np.testing.assert_allclose(np.asarray(listed.cells.n)[alive], np.asarray(dense.cells.n)[alive], atol=1e-9)
