@@ -39,12 +39,12 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from .contacts import DensePairs, ListedPairs, empty_contacts
+from .contacts import DensePairs, ListedPairs, centre_line_move, empty_contacts
 from .energy import all_pairs, contact_energy, pair_closest
 from .growth import alpha_for_ids, daughter_positions, grow_length, normal_by_id
-from .mobility import advance_orientation, friction_coefficients, implicit_displacements_packed, velocities
+from .mobility import advance_orientation, friction_coefficients, implicit_solve, velocities
 from .state import CellState
-from .stiffness import contact_gn_sums, surface_forces_and_hessian
+from .stiffness import contact_gn_sums, packed_stiffness, surface_forces_and_hessian
 
 __all__ = ["Events", "StepOptions", "SimCarry", "mechanics_forces", "mechanics_step", "colony_step", "run_chunk",
            "simulate_dense", "empty_events", "detached"]
@@ -116,11 +116,6 @@ def detached(r, n, l, R):
     return r[:, 2] - 0.5 * l * jnp.abs(n[:, 2]) >= R
 
 
-def _cell_move(dr, dn, l):
-    """Largest displacement of any point of each cell's centre line, |Δr| + (ℓ/2)|Δn| (μm)."""
-    return jnp.sqrt(jnp.sum(dr * dr, -1)) + 0.5 * l * jnp.sqrt(jnp.sum(dn * dn, -1))
-
-
 def mechanics_forces(cells: CellState, pairs, params, stiffness: bool = True):
     """Forces of S16 and (optionally) the stepper's stiffness terms, in one pass.
 
@@ -163,11 +158,11 @@ def _displace(cells: CellState, terms, dt, scheme: str):
         rdot, ndot = velocities(F, G, n, K)
         dr, dn = dt * rdot, dt * ndot
     else:
-        dr, dn = implicit_displacements_packed(F, G, n, K, S, surface, kappa, dt, alive)
+        dr, dn = implicit_solve(F, G, n, K, packed_stiffness(S, surface, kappa), dt, alive)
     live = alive[:, None]
     r = jnp.where(live, r + dr, r)
     n = jnp.where(live, advance_orientation(n, dn, 1.0), n)
-    return r, n, jnp.where(alive, _cell_move(dr, dn, l), 0.0)
+    return r, n, jnp.where(alive, centre_line_move(dr, dn, l), 0.0)
 
 
 def mechanics_step(cells: CellState, pairs, params, dt, scheme: str):
@@ -213,13 +208,13 @@ def _adaptive_mechanics(cells: CellState, ps, params, dt, h, opts: StepOptions):
         r1, n1, _ = _displace(c, terms, h, "semi_implicit")
         rh, nh, _ = _displace(c, terms, 0.5 * h, "semi_implicit")
         r2, n2, _ = mechanics_step(c.replace(r=rh, n=nh), pairs, params, 0.5 * h, "semi_implicit")
-        err_cell = _cell_move(r2 - r1, n2 - n1, c0.l)
+        err_cell = centre_line_move(r2 - r1, n2 - n1, c0.l)
         err = jnp.max(jnp.where(c0.alive, err_cell, 0.0)) / R
         ok = err <= tol
         r_new = 2.0 * r2 - r1
         n_new = 2.0 * n2 - n1
         n_new = n_new / jnp.linalg.norm(n_new, axis=-1, keepdims=True)
-        step_move = jnp.where(ok & c0.alive, _cell_move(r_new - r, n_new - n, c0.l), 0.0)
+        step_move = jnp.where(ok & c0.alive, centre_line_move(r_new - r, n_new - n, c0.l), 0.0)
         factor = jnp.clip(0.9 * jnp.sqrt(tol / jnp.maximum(err, 1e-30)), 0.2, 2.0)
         r = jnp.where(ok, r_new, r)
         n = jnp.where(ok, n_new, n)
@@ -239,6 +234,11 @@ def _turn_about_z(n, angle):
 
 def _scatter(arr, idx, val):
     return arr.at[idx].set(val, mode="drop")
+
+
+def _record(ev: Events, slot, **values) -> Events:
+    """Write per-cell values into the event buffers at ``slot`` (E = beyond the buffer: dropped)."""
+    return dataclasses.replace(ev, **{k: _scatter(getattr(ev, k), slot, v) for k, v in values.items()})
 
 
 def colony_step(carry: SimCarry, ps, params, dt, key, opts: StepOptions):
@@ -268,14 +268,8 @@ def colony_step(carry: SimCarry, ps, params, dt, key, opts: StepOptions):
         gone = alive & detached(r, n, c.l, params.R)
         rank = jnp.cumsum(gone, dtype=jnp.int32) - 1
         slot = jnp.where(gone, ev.n_rem + rank, E)
-        ev = dataclasses.replace(
-            ev,
-            rem_t=_scatter(ev.rem_t, slot, jnp.broadcast_to(t, (N,))),
-            rem_id=_scatter(ev.rem_id, slot, c.id),
-            rem_r=_scatter(ev.rem_r, slot, r), rem_n=_scatter(ev.rem_n, slot, n),
-            rem_l=_scatter(ev.rem_l, slot, c.l),
-            n_rem=ev.n_rem + jnp.sum(gone, dtype=jnp.int32),
-        )
+        ev = _record(ev, slot, rem_t=jnp.broadcast_to(t, (N,)), rem_id=c.id, rem_r=r, rem_n=n, rem_l=c.l)
+        ev = dataclasses.replace(ev, n_rem=ev.n_rem + jnp.sum(gone, dtype=jnp.int32))
         alive = alive & ~gone
         n_removed = n_removed + jnp.sum(gone, dtype=jnp.int32)
 
@@ -318,13 +312,8 @@ def colony_step(carry: SimCarry, ps, params, dt, key, opts: StepOptions):
     alive_new = _scatter(alive, target, jnp.ones((N,), bool))
 
     slot = jnp.where(ok, ev.n_div + rank, E)
-    ev = dataclasses.replace(
-        ev,
-        div_t=_scatter(ev.div_t, slot, jnp.broadcast_to(t, (N,))),
-        div_mother=_scatter(ev.div_mother, slot, c.id),
-        div_d1=_scatter(ev.div_d1, slot, id_a), div_d2=_scatter(ev.div_d2, slot, id_b),
-        n_div=ev.n_div + n_new,
-    )
+    ev = _record(ev, slot, div_t=jnp.broadcast_to(t, (N,)), div_mother=c.id, div_d1=id_a, div_d2=id_b)
+    ev = dataclasses.replace(ev, n_div=ev.n_div + n_new)
     cells = CellState(r=r_new, n=n_new_arr, l=l_new, alpha=alpha, alive=alive_new, id=ids,
                       parent=parent, t_birth=t_birth)
     ps = ps.divided(ok, target, (r, n, l), cells)

@@ -47,10 +47,16 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from .energy import pair_closest
+from .energy import gather_pairs
+from .geometry import closest_parameters
 
-__all__ = ["ContactList", "empty_contacts", "segment_distances", "prune", "needs_prune",
+__all__ = ["ContactList", "centre_line_move", "empty_contacts", "segment_distances", "prune", "needs_prune",
            "drop_dead", "add_division_pairs", "DensePairs", "ListedPairs"]
+
+
+def centre_line_move(dr, dn, l):
+    """Largest displacement of any point of each centre line under (Δr, Δn): |Δr| + (ℓ/2)|Δn| (μm)."""
+    return jnp.sqrt(jnp.sum(dr * dr, -1)) + 0.5 * l * jnp.sqrt(jnp.sum(dn * dn, -1))
 
 
 @jax.tree_util.register_dataclass
@@ -84,10 +90,7 @@ class ContactList:
 
     def bound(self, r, n, l):
         """b_i (μm): how far any point of each centre line may be from the listed geometry."""
-        dr = r - self.r_ref
-        dn = n - self.n_ref
-        return (self.b0 + jnp.sqrt(jnp.sum(dr * dr, -1)) + 0.5 * l * jnp.sqrt(jnp.sum(dn * dn, -1))
-                + 0.5 * (l - self.l_ref))
+        return self.b0 + centre_line_move(r - self.r_ref, n - self.n_ref, l) + 0.5 * (l - self.l_ref)
 
 
 def empty_contacts(capacity: int, size: int, dtype) -> ContactList:
@@ -100,16 +103,15 @@ def empty_contacts(capacity: int, size: int, dtype) -> ContactList:
 
 
 def segment_distances(r, n, l, alive, pairs):
-    """Centre-line distances d_ij of the listed pairs, (M,) μm (no gradient).
+    """Centre-line distances d_ij of the listed pairs, (M,) μm (no gradient); +inf for
+    masked pairs (padding, dead or non-finite cells; see `energy.gather_pairs`).
 
-    Args: r, n (N, 3); l (N,); alive (N,); pairs (2, M), indices ≥ N allowed
-    (clamped: mask those pairs).
+    Args: r, n (N, 3); l (N,); alive (N,); pairs (2, M).
     """
-    N = r.shape[0]
-    i, j = jnp.minimum(pairs[0], N - 1), jnp.minimum(pairs[1], N - 1)
-    sig, tau = pair_closest(r, n, l, alive, pairs)
-    d = (r[i] + (0.5 * l[i] * sig)[:, None] * n[i]) - (r[j] + (0.5 * l[j] * tau)[:, None] * n[j])
-    return jnp.sqrt(jnp.sum(d * d, -1))
+    valid, _, (ri, ni, li, rj, nj, lj) = gather_pairs(r, n, l, alive, pairs)
+    sig, tau = jax.vmap(closest_parameters)(ri, ni, li, rj, nj, lj)
+    d = (ri + (0.5 * li * sig)[:, None] * ni) - (rj + (0.5 * lj * tau)[:, None] * nj)
+    return jnp.where(valid, jnp.sqrt(jnp.sum(d * d, -1)), jnp.inf)
 
 
 def prune(candidates, r, n, l, alive, R, skin, size: int, n_prunes):
@@ -119,16 +121,11 @@ def prune(candidates, r, n, l, alive, R, skin, size: int, n_prunes):
     when more pairs qualify than fit (those beyond ``size`` are not listed).
     """
     N = r.shape[0]
-    i, j = candidates[0], candidates[1]
-    valid = (i < N) & (j < N) & (i != j)
-    ic, jc = jnp.minimum(i, N - 1), jnp.minimum(j, N - 1)
-    valid = valid & alive[ic] & alive[jc]
-    keep = valid & (segment_distances(r, n, l, alive, candidates) < 2.0 * R + skin)
+    keep = segment_distances(r, n, l, alive, candidates) < 2.0 * R + skin
     rank = jnp.cumsum(keep, dtype=jnp.int32) - 1
     slot = jnp.where(keep, rank, size)
     pairs = jnp.full((2, size), N, jnp.int32)
-    pairs = pairs.at[0, slot].set(ic.astype(jnp.int32), mode="drop")
-    pairs = pairs.at[1, slot].set(jc.astype(jnp.int32), mode="drop")
+    pairs = pairs.at[:, slot].set(candidates.astype(jnp.int32), mode="drop")
     count = jnp.sum(keep, dtype=jnp.int32)
     return ContactList(pairs=pairs, count=jnp.minimum(count, size), r_ref=r, n_ref=n, l_ref=l,
                        b0=jnp.zeros_like(l), stale=jnp.asarray(False), overflow=count > size,

@@ -85,13 +85,14 @@ def all_pairs(n_cells: int):
     return jnp.stack([i, j])
 
 
-def _pair_inputs(r, n, l, alive, pairs):
+def gather_pairs(r, n, l, alive, pairs):
     """Gather the two cells of each listed pair, with the pair mask.
 
     An index ≥ N (jax-md's padding) or a dead cell masks the pair.  A cell
     whose state went NaN/Inf must not contaminate its neighbours (so the
     run's error names the right cell): its pairs are dropped and safe values
-    fed instead.  Returns (valid (M,), (r_i, n_i, l_i, r_j, n_j, l_j)).
+    fed instead.  Returns (valid (M,), (i, j) clamped to [0, N), and
+    (r_i, n_i, l_i, r_j, n_j, l_j)).
     """
     N = r.shape[0]
     i, j = pairs[0], pairs[1]
@@ -104,7 +105,7 @@ def _pair_inputs(r, n, l, alive, pairs):
     r = jnp.where(finite[:, None], r, 0.0)
     n = jnp.where(finite[:, None], n, 1.0)
     l = jnp.where(finite, l, 0.0)
-    return valid, (r[ic], n[ic], l[ic], r[jc], n[jc], l[jc])
+    return valid, (ic, jc), (r[ic], n[ic], l[ic], r[jc], n[jc], l[jc])
 
 
 def pair_closest(r, n, l, alive, pairs):
@@ -113,7 +114,7 @@ def pair_closest(r, n, l, alive, pairs):
     Computed once, they serve the energy (`pair_energies` with ``closest``)
     and the stiffness blocks (`stiffness.contact_gn_sums`) of the same step.
     """
-    _, args = _pair_inputs(r, n, l, alive, pairs)
+    _, _, args = gather_pairs(r, n, l, alive, pairs)
     return jax.lax.stop_gradient(jax.vmap(closest_parameters)(*args))
 
 
@@ -126,7 +127,7 @@ def pair_energies(r, n, l, alive, params, pairs, closest=None):
         padding) or a dead cell masks the pair.
       closest: optional (σ*, τ*) from `pair_closest` (same r, n, l, pairs).
     """
-    valid, args = _pair_inputs(r, n, l, alive, pairs)
+    valid, _, args = gather_pairs(r, n, l, alive, pairs)
     if closest is None:
         e = jax.vmap(pair_energy, in_axes=(0, 0, 0, 0, 0, 0, None))(*args, params)
     else:

@@ -31,7 +31,7 @@ from .surface import area_moments
 
 __all__ = ["friction_coefficients", "velocities", "advance_orientation", "friction_matrix",
            "tangent_basis", "cholesky_solve", "implicit_displacements",
-           "implicit_displacements_packed"]
+           "implicit_solve"]
 
 
 def friction_coefficients(r, n, l, params):
@@ -156,11 +156,11 @@ def cholesky_solve(A, b):
     return jnp.stack(x, -1)
 
 
-def _implicit_solve(F, G, n, K, D, dt, alive):
-    """The 5×5 tangent-space solve of `implicit_displacements`, entry by entry.
+def implicit_solve(F, G, n, K, D, dt, alive):
+    """`implicit_displacements` with D given as an entry accessor (no 6×6 array).
 
     ``D(a, b)`` returns the (N,) entry (a, b) of the symmetric 6×6 stiffness
-    block.  With T = [t1 t2] spanning the plane ⊥ n, the tangent-space matrix
+    block (e.g. `stiffness.packed_stiffness`).  With T = [t1 t2] spanning the plane ⊥ n, the tangent-space matrix
     is Bᵀ A6 B with B = diag(I₃, T), A6 = M/dt + D; writing its entries out
     (rather than batched 6×5 products, which XLA runs slowly on CPU) makes the
     whole step a few hundred fused element-wise operations per cell.
@@ -212,30 +212,4 @@ def implicit_displacements(F, G, n, K, D, dt, alive):
     Returns:
       (Δr, Δn), each (N, 3), zero for dead slots.
     """
-    return _implicit_solve(F, G, n, K, lambda a, b: D[:, a, b], dt, alive)
-
-
-def implicit_displacements_packed(F, G, n, K, S, surface, kappa, dt, alive):
-    """`implicit_displacements` with D given in the stepper's packed form.
-
-    D = contacts + surface + constraint curvature, from
-    S: (N, 3, 6) Gauss–Newton sums (`stiffness.contact_gn_sums`),
-    surface = (h_zz, h_zn, h_nn), each (N,), the (z, n_z) Hessian of E_s,
-    kappa: (N,) curvature of |n| = 1 added on the n–n block.
-    """
-    hzz, hzn, hnn = surface
-    sym = {(0, 0): 0, (0, 1): 1, (0, 2): 2, (1, 1): 3, (1, 2): 4, (2, 2): 5}
-
-    def D(a, b):
-        v = S[:, (a >= 3) + (b >= 3), sym[tuple(sorted((a % 3, b % 3)))]]
-        if (a, b) == (2, 2):
-            v = v + hzz
-        elif (a, b) in ((2, 5), (5, 2)):
-            v = v + hzn
-        elif (a, b) == (5, 5):
-            v = v + hnn
-        if a >= 3 and a == b:
-            v = v + kappa
-        return v
-
-    return _implicit_solve(F, G, n, K, D, dt, alive)
+    return implicit_solve(F, G, n, K, lambda a, b: D[:, a, b], dt, alive)

@@ -30,11 +30,12 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from .energy import gather_pairs
 from .geometry import closest_parameters
 from .surface import surface_energy
 
 __all__ = ["surface_hessian_zn", "surface_forces_and_hessian", "contact_gn_blocks", "contact_gn_sums",
-           "psd_2x2"]
+           "packed_stiffness", "psd_2x2"]
 
 
 def _safe_sqrt(x):
@@ -105,13 +106,8 @@ def surface_forces_and_hessian(r, n, l, params):
 
 
 def _gn_weights(r, n, l, alive, params, pairs, closest):
-    """Per pair: mask, ends (i, j), φ''(δ), unit separation ê, arc positions s_i, s_j."""
-    N = r.shape[0]
-    i, j = pairs[0], pairs[1]
-    valid = (i < N) & (j < N) & (i != j)
-    ic, jc = jnp.minimum(i, N - 1), jnp.minimum(j, N - 1)
-    valid = valid & alive[ic] & alive[jc]
-    ri, ni, li, rj, nj, lj = r[ic], n[ic], l[ic], r[jc], n[jc], l[jc]
+    """Per pair: ends (i, j), φ''(δ) (0 if masked or apart), unit separation ê, arc positions s_i, s_j."""
+    valid, (ic, jc), (ri, ni, li, rj, nj, lj) = gather_pairs(r, n, l, alive, pairs)
     if closest is None:
         closest = jax.vmap(closest_parameters)(ri, ni, li, rj, nj, lj)
     sig, tau = closest
@@ -140,14 +136,38 @@ def contact_gn_blocks(r, n, l, alive, params, pairs, closest=None):
     return jnp.concatenate([jnp.concatenate(row, -1) for row in blocks], -2)
 
 
-_SYM = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+_SYM = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))  # packed order of a symmetric 3×3
+_SYM_INDEX = {**{ab: m for m, ab in enumerate(_SYM)}, **{ab[::-1]: m for m, ab in enumerate(_SYM)}}
 
 
 def _sym3(v):
     """(N, 6) packed symmetric (xx, xy, xz, yy, yz, zz) → (N, 3, 3)."""
-    k = {(a, b): m for m, (a, b) in enumerate(_SYM)}
-    return jnp.stack([jnp.stack([v[:, k[tuple(sorted((a, b)))]] for b in range(3)], -1)
-                      for a in range(3)], -2)
+    return jnp.stack([jnp.stack([v[:, _SYM_INDEX[a, b]] for b in range(3)], -1) for a in range(3)], -2)
+
+
+def packed_stiffness(S, surface, kappa):
+    """The stepper's 6×6 stiffness D per cell, as an entry accessor D(a, b) → (N,).
+
+    D = contacts + surface + constraint curvature, from S (N, 3, 6) of
+    `contact_gn_sums`, surface = (h_zz, h_zn, h_nn) of `surface_forces_and_hessian`
+    (on the (z, n_z) entries) and kappa (N,) added on the n–n diagonal.  For
+    `mobility.implicit_solve`, which needs entries only (no 6×6 array is built).
+    """
+    hzz, hzn, hnn = surface
+
+    def D(a, b):
+        v = S[:, (a >= 3) + (b >= 3), _SYM_INDEX[a % 3, b % 3]]
+        if (a, b) == (2, 2):
+            v = v + hzz
+        elif (a, b) in ((2, 5), (5, 2)):
+            v = v + hzn
+        elif (a, b) == (5, 5):
+            v = v + hnn
+        if a >= 3 and a == b:
+            v = v + kappa
+        return v
+
+    return D
 
 
 def contact_gn_sums(r, n, l, alive, params, pairs, closest=None):

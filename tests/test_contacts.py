@@ -26,12 +26,11 @@ from biofilm_jax.colony import SimCarry, StepOptions, empty_events, mechanics_fo
 from biofilm_jax.config import parse_config
 from biofilm_jax.energy import all_pairs, generalized_forces
 from biofilm_jax.geometry import closest_parameters
-from biofilm_jax.mobility import (friction_coefficients, friction_matrix, implicit_displacements,
-                                  implicit_displacements_packed)
+from biofilm_jax.mobility import friction_coefficients, friction_matrix, implicit_displacements, implicit_solve
 from biofilm_jax.params import default_params
 from biofilm_jax.run import _Run
 from biofilm_jax.state import make_state
-from biofilm_jax.stiffness import contact_gn_blocks, surface_hessian_zn
+from biofilm_jax.stiffness import contact_gn_blocks, packed_stiffness, surface_hessian_zn
 
 
 def cluster(dtype, m=12, seed=3):
@@ -126,7 +125,7 @@ def test_packed_stiffness_solve_equals_assembled_one(rng):
     D = D.at[:, 2, 2].add(hzz).at[:, 2, 5].add(hzn).at[:, 5, 2].add(hzn).at[:, 5, 5].add(hnn)
     D = D.at[:, jnp.arange(3, 6), jnp.arange(3, 6)].add(kappa[:, None])
     a = implicit_displacements(F, G, cells.n, K, D, 2.0, cells.alive)
-    b = implicit_displacements_packed(F, G, cells.n, K, S, (hzz, hzn, hnn), kappa, 2.0, cells.alive)
+    b = implicit_solve(F, G, cells.n, K, packed_stiffness(S, (hzz, hzn, hnn), kappa), 2.0, cells.alive)
     for x, y in zip(a, b):
         np.testing.assert_allclose(np.asarray(y), np.asarray(x), rtol=1e-12, atol=1e-14)
 
@@ -154,14 +153,19 @@ def dividing_colony(n_cells=40):
     return cfg, carry
 
 
-def test_contact_list_run_follows_the_all_pairs_run():
-    cfg, carry = dividing_colony()
+def listed_and_dense(cfg, carry, n_steps):
+    """The same chunk with the contact list (host driver) and with all pairs."""
     run = _Run(cfg, jnp.float64, jax.random.PRNGKey(0))
     run.regrid(carry)
-    n_steps = 300
     listed, ps = run.chunk(carry, n_steps)
     dense = jax.jit(simulate_dense, static_argnames=("n_steps", "opts"))(
-        carry, run.params, jnp.asarray(2.0), run.key, n_steps=n_steps, opts=run.opts)
+        carry, run.params, jnp.asarray(cfg.run.dt), run.key, n_steps=n_steps, opts=run.opts)
+    return listed, ps, dense
+
+
+def test_contact_list_run_follows_the_all_pairs_run():
+    cfg, carry = dividing_colony()
+    listed, ps, dense = listed_and_dense(cfg, carry, 300)
     # the scenario exercised what it is meant to
     assert int(listed.n_removed) == 1
     assert int(listed.n_divisions) >= 10
@@ -186,12 +190,8 @@ def test_contact_list_run_follows_the_all_pairs_run_adaptive():
     """The same with the "adaptive" scheme, which re-checks the list before every substep."""
     cfg, carry = dividing_colony()
     cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, scheme="adaptive", tol=1e-3))
-    run = _Run(cfg, jnp.float64, jax.random.PRNGKey(0))
-    run.regrid(carry)
     n_steps = 40
-    listed, ps = run.chunk(carry, n_steps)
-    dense = jax.jit(simulate_dense, static_argnames=("n_steps", "opts"))(
-        carry, run.params, jnp.asarray(2.0), run.key, n_steps=n_steps, opts=run.opts)
+    listed, ps, dense = listed_and_dense(cfg, carry, n_steps)
     assert int(listed.n_substeps) > n_steps and int(listed.n_failed) == 0
     assert int(listed.n_substeps) == int(dense.n_substeps)
     assert int(listed.n_divisions) >= 1 and int(listed.n_removed) == 1
