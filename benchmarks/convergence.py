@@ -17,8 +17,8 @@ import time
 import numpy as np
 
 from biofilm_jax.config import load_config
-from biofilm_jax.run import StepTooLargeError, simulate
-from biofilm_jax.integrate import NonFiniteStateError
+from biofilm_jax.sim.run import StepTooLargeError, simulate
+from biofilm_jax.sim.integrate import NonFiniteStateError
 
 
 def run(cfg, scheme, dt, tol=1e-3):

@@ -23,7 +23,7 @@ io (HDF5 run files), render (pictures, movies), bench, cli.
 """
 
 from .config import ConfigError, ModelConfig, load_config, parse_config, validate_params
-from .energy import (
+from .physics.energy import (
     all_pairs,
     generalized_forces,
     pair_energies,
@@ -32,10 +32,10 @@ from .energy import (
     torques,
     total_energy,
 )
-from .geometry import closest_parameters, segment_distance_vector
-from .growth import alpha_for_ids, daughter_positions, grow_length, time_to_length
-from .integrate import NonFiniteStateError, check_finite, euler_step, rates, relax
-from .mobility import advance_orientation, friction_coefficients, velocities
+from .physics.geometry import closest_parameters, segment_distance_vector
+from .physics.growth import alpha_for_ids, daughter_positions, grow_length, time_to_length
+from .sim.integrate import NonFiniteStateError, check_finite, euler_step, rates, relax
+from .physics.mobility import advance_orientation, friction_coefficients, velocities
 from .params import (
     Params,
     alpha_from_t_double,
@@ -46,10 +46,10 @@ from .params import (
     sigma0_from_delta0,
     t_double_from_alpha,
 )
-from .state import CellState, make_state
-from .surface import area_moments, contact_integrals, surface_energy, surface_energy_terms
+from .sim.state import CellState, make_state
+from .physics.surface import area_moments, contact_integrals, surface_energy, surface_energy_terms
 
 __version__ = "0.1.0"
-from .colony import StepOptions, simulate_dense
+from .sim.colony import StepOptions, simulate_dense
 from .io import RunFile, RunWriter
-from .run import RunResult, StepTooLargeError, resume, simulate
+from .sim.run import RunResult, StepTooLargeError, resume, simulate

@@ -1,0 +1,136 @@
+"""Command line for the analyses of a run (host side).
+
+``register(subparsers)`` adds
+
+* ``analyze RUN.h5 [--json] [--plots DIR] [--no-forces] [--fit-window-h T0,T1]
+  [--dr UM] [--t-f-min T] [--seed N]`` — the observables of
+  `biofilm_jax.analysis.analyze_run`: a summary on stdout (JSON with ``--json``)
+  and, with ``--plots DIR``, every figure of `biofilm_jax.plot_analysis.FIGURES`
+  as a PNG.
+
+Exit codes: 0 ok; 2 for a missing or invalid run file or a bad option value; 1 when
+writing the plots fails.  JAX, scipy and matplotlib are imported only inside the
+handler, so ``biofilm-jax --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+__all__ = ["register", "cmd_analyze"]
+
+_PROG = "biofilm-jax analyze"
+
+
+def _error(msg: str, code: int) -> int:
+    print(f"{_PROG}: error: {msg}", file=sys.stderr)
+    return code
+
+
+def _print_summary(s: dict) -> None:
+    h = 3600.0
+    t = s["t"]
+    print(f"analysis of {s['path']}  (units: μm, s; speeds μm/h)")
+    print(f"  frames                 {len(t):8d}   (0 – {t[-1] / h:.2f} h, every "
+          f"{s['frame_interval_s'] or 0:g} s)")
+    print(f"  cells alive / surface  {s['n_alive'][-1]:8d} / {s['n_surface'][-1]}")
+    print(f"  removed / born         {s['n_removed'][-1]:8d} / {s['n_born'][-1]}")
+    print(f"  vertical fraction      {100 * s['vertical_fraction'][-1]:8.1f} %  of surface cells (final)")
+    to = s["t_onset"]
+    print(f"  onset (≥ 5 % vertical) {'never' if to is None else f'{to / h:8.2f} h'}")
+    print(f"  edge radius            {s['radius'][-1]:8.2f} μm (final)")
+    e = s["expansion_speed"]
+    print(f"  expansion speed        {e['speed_um_per_h']:8.3f} ± {e['stderr_um_per_h']:.3f} μm/h "
+          f"(fit {e['window_h'][0]:.2f}–{e['window_h'][1]:.2f} h, {e['n_frames']} frames)")
+    if "mean_surface_pressure_final" in s:
+        print(f"  mean surface pressure  {s['mean_surface_pressure_final']:8.2f} pN/μm (final)")
+    print(f"  reorientation events   {s['n_reorientation_events']:8d}")
+    if "mean_avalanche_size" in s:
+        tf = s["t_f_s"]
+        print(f"  mean avalanche size    {s['mean_avalanche_size']:8.3f}   (null model "
+              f"{s['null_mean_avalanche_size']:.3f}; t_f = {tf / 60:.2f} min"
+              f"{'' if s['t_f_measured'] else ' (default: no excess correlation)'}, "
+              f"ℓ_f = {s['l_f_um']:.2f} μm)")
+    for w in s["warnings"]:
+        print(f"  warning: {w}")
+
+
+def cmd_analyze(args) -> int:
+    """Handler of ``biofilm-jax analyze``; returns the exit code."""
+    import warnings
+
+    path = args.run
+    if not os.path.isfile(path):
+        return _error(f"{path}: no such run file", 2)
+    window = None
+    if args.fit_window_h:
+        try:
+            a, b = (float(x) for x in args.fit_window_h.split(","))
+        except ValueError:
+            return _error(f"--fit-window-h must be T0,T1 in hours, got {args.fit_window_h!r}", 2)
+        if not b > a:
+            return _error(f"--fit-window-h: T1 must exceed T0, got {args.fit_window_h!r}", 2)
+        window = (a * 3600.0, b * 3600.0)
+    if not args.dr > 0:
+        return _error(f"--dr must be positive, got {args.dr}", 2)
+    if args.t_f_min is not None and not args.t_f_min > 0:
+        return _error(f"--t-f-min must be positive, got {args.t_f_min}", 2)
+
+    from ..io import RunFile
+
+    try:
+        rf = RunFile(path)
+    except (OSError, ValueError, KeyError) as e:
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        return _error(msg if msg.startswith(path) else f"{path}: not a readable run file ({msg})", 2)
+    if rf.n_frames == 0:
+        return _error(f"{path}: has no frames", 2)
+
+    from ..analysis.observables import analyze_run
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")          # reported in the summary instead
+        res = analyze_run(path, forces=not args.no_forces, fit_window=window, dr=args.dr,
+                          t_f=None if args.t_f_min is None else 60.0 * args.t_f_min,
+                          seed=args.seed, progress=False)
+    s = res.summary()
+    if args.json:
+        print(json.dumps(s))
+    else:
+        _print_summary(s)
+    if args.plots:
+        try:
+            from ..viz.plot_analysis import plot_all
+
+            written = plot_all(res, args.plots)
+        except OSError as e:
+            return _error(f"cannot write plots: {e}".splitlines()[0], 1)
+        if not args.json:
+            print(f"  {len(written)} figures written to {args.plots}/")
+    if args.json:                                # the text summary already lists them
+        for w in s["warnings"]:
+            print(f"{_PROG}: warning: {w}", file=sys.stderr)
+    return 0
+
+
+def register(subparsers) -> None:
+    """Add the ``analyze`` subcommand to an argparse subparsers object."""
+    p = subparsers.add_parser(
+        "analyze", help="observables of a run: P(n_z), densities, kymograph, speed, pressures, "
+                        "reorientation events, avalanches",
+        description="Analyses of a run file (Beroz et al. 2018, Supplementary Figs. 2, 5, 6, 8, 9, "
+                    "10, 16). Units: μm, pN, s; expansion speed in μm/h.")
+    p.add_argument("run", help="the run file (HDF5)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--plots", metavar="DIR", help="write every figure as a PNG into DIR")
+    p.add_argument("--no-forces", action="store_true",
+                   help="skip contact forces (no pressures, reorientation events or avalanches)")
+    p.add_argument("--fit-window-h", metavar="T0,T1",
+                   help="expansion-speed fit window in hours (default: the last half of the run)")
+    p.add_argument("--dr", type=float, default=2.0, help="radial bin, μm (default 2)")
+    p.add_argument("--t-f-min", type=float, default=None,
+                   help="avalanche time cutoff t_f in minutes (default: measured)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the null models")
+    p.set_defaults(func=cmd_analyze)

@@ -1,0 +1,101 @@
+"""Command line for pictures and movies of a run (host side).
+
+``register(subparsers)`` adds
+
+* ``render RUN.h5 [--frame N] [--out FILE.png] [--movie FILE.mp4] [--fps N]
+  [--views top,perspective]`` — a picture of one frame (`biofilm_jax.render.render_run`)
+  and/or a movie of every frame (`biofilm_jax.render.render_movie`).
+
+Exit codes: 0 ok; 2 for a missing or invalid run file, a frame out of range or a bad
+option value; 1 when writing fails (e.g. imageio-ffmpeg missing for ``--movie``).
+matplotlib is imported only inside the handler, so ``biofilm-jax --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+__all__ = ["register", "cmd_render"]
+
+_PROG = "biofilm-jax render"
+
+
+def _error(msg: str, code: int) -> int:
+    print(f"{_PROG}: error: {msg}", file=sys.stderr)
+    return code
+
+
+def cmd_render(args) -> int:
+    """Handler of ``biofilm-jax render``; returns the exit code."""
+    from ..io import RunFile
+
+    path = args.run
+    if not os.path.isfile(path):
+        return _error(f"{path}: no such run file", 2)
+    try:
+        rf = RunFile(path)
+    except (OSError, ValueError, KeyError) as e:
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        if not msg.startswith(path):
+            msg = f"{path}: not a readable run file ({msg})"
+        return _error(msg, 2)
+    if rf.n_frames == 0:
+        return _error(f"{path}: has no frames", 2)
+
+    views = args.views
+    if views is not None:
+        vs = [v.strip() for v in views.split(",") if v.strip()]
+        bad = [v for v in vs if v not in ("top", "perspective")]
+        if not vs or bad:
+            return _error(f"--views must be top, perspective or top,perspective; got {views!r}", 2)
+        views = tuple(vs)
+    if args.fps <= 0:
+        return _error(f"--fps must be positive, got {args.fps}", 2)
+
+    k = args.frame
+    if not -rf.n_frames <= k < rf.n_frames:
+        return _error(f"frame {k} out of range: {path} has {rf.n_frames} frames "
+                      f"(0..{rf.n_frames - 1}, or negative from the end)", 2)
+
+    from ..viz import render
+
+    picture = args.out is not None or args.movie is None
+    try:
+        if picture:
+            out = args.out or f"{os.path.splitext(path)[0]}_frame{k % rf.n_frames}.png"
+            render.render_run(path, k, out, views=views or ("top", "perspective"))
+            print(f"frame {k % rf.n_frames} (t = {rf.times[k] / 3600.0:.2f} h) written to {out}")
+        if args.movie:
+            n = render.render_movie(path, args.movie, fps=args.fps, views=views or ("top",),
+                                    progress=not args.quiet)
+            print(f"movie of {n} frames ({args.fps:g} fps) written to {args.movie}")
+    except RuntimeError as e:
+        return _error(str(e).splitlines()[0], 1)
+    except OSError as e:
+        return _error(f"cannot write: {e}".splitlines()[0], 1)
+    return 0
+
+
+def register(subparsers) -> None:
+    """Add the ``render`` subcommand to an argparse subparsers object
+    (``func`` = `cmd_render`, returning the exit code)."""
+    p = subparsers.add_parser(
+        "render", help="picture of a frame (PNG) and/or movie (mp4) of a run file",
+        description="Draw the cells of a run as spherocylinders: horizontal (|n_z| <= 0.5) "
+        "blue, vertical (|n_z| > 0.5) red, the surface brown, with a scale bar "
+        "(as in Supplementary Video 2). Without --movie a PNG of one frame is written; "
+        "with --movie the mp4 (and the PNG too if --out is given).")
+    p.add_argument("run", metavar="RUN.h5", help="run file written by biofilm-jax run")
+    p.add_argument("--frame", type=int, default=-1,
+                   help="frame index for the picture (negative counts from the end; default -1)")
+    p.add_argument("--out", metavar="FILE.png",
+                   help="picture file (default: RUN_frame{N}.png next to the run file)")
+    p.add_argument("--movie", metavar="FILE.mp4",
+                   help="also write a movie of every frame (needs imageio-ffmpeg)")
+    p.add_argument("--fps", type=float, default=10.0, help="movie frames per second (default 10)")
+    p.add_argument("--views", metavar="top,perspective",
+                   help="views to draw, comma-separated (default: top,perspective for the "
+                   "picture, top for the movie)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_render)

@@ -1,0 +1,9 @@
+"""The agent-based model's physics, S1–S17: pure jax.numpy functions, no host code.
+
+  geometry   closest points of centre-line segments
+  surface    cell–surface repulsion and adhesion S7–S11 (exact integrals)
+  energy     total energy S16; forces and torques by jax.grad
+  mobility   friction from the dissipation S15, constrained velocities S17
+  growth     exponential growth S2–S4 and division
+  stiffness  per-cell stiffness blocks for the implicit steps
+"""

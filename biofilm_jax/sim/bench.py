@@ -1,0 +1,99 @@
+"""``biofilm-jax bench``: speed of the colony step (not a test; prints figures).
+
+For colonies of about 100, 1,000 and 5,000 surface cells (a packed disc of
+horizontal cells of random length and slightly random orientation, as in a
+growing colony), for each dtype and scheme: compile time (first call, alone),
+then the median of ``repeats`` timed chunks of ``steps`` steps (with
+``block_until_ready``), reported as ms per step, cell-steps per second and
+wall time per simulated minute at the config's dt; also the jax-md pairs, the
+listed contacts (`contacts`) and the prunes in the last chunk.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+__all__ = ["packed_colony", "bench"]
+
+
+def packed_colony(n_cells: int, params, seed: int = 0):
+    """(r, n, l) of ~n_cells horizontal cells packed in a disc at rest height (μm)."""
+    rng = np.random.default_rng(seed)
+    R, l0 = float(params.R), float(params.l0)
+    ldiv = float(params.l_div)
+    pitch_x, pitch_y = ldiv / 2 + l0 / 2 + 2 * R, 2 * R * 0.98
+    area = n_cells * pitch_x * pitch_y
+    rad = np.sqrt(area / np.pi)
+    xs = np.arange(-rad, rad + pitch_x, pitch_x)
+    ys = np.arange(-rad, rad + pitch_y, pitch_y)
+    X, Y = np.meshgrid(xs, ys)
+    X = X + (np.arange(len(ys))[:, None] % 2) * pitch_x / 2
+    pts = np.c_[X.ravel(), Y.ravel()]
+    pts = pts[np.hypot(pts[:, 0], pts[:, 1]) <= rad][:n_cells]
+    m = len(pts)
+    phi = rng.normal(0, 0.05, m)
+    n = np.c_[np.cos(phi), np.sin(phi), np.zeros(m)]
+    l = rng.uniform(l0, 0.5 * (l0 + ldiv), m)
+    r = np.c_[pts, np.full(m, R - float(params.delta0))]
+    return r, n, l
+
+
+def bench(sizes=(100, 1000, 5000), dtypes=("float32", "float64"), schemes=("semi_implicit", "euler"),
+          steps=20, repeats=5, mode="quasi3d", dt=None, out=print):
+    """Time the stepper; print one row per (size, dtype, scheme). Returns the rows."""
+    import jax
+    import jax.numpy as jnp
+
+    from ..config import parse_config
+    from .run import _Run
+    from .colony import SimCarry, empty_events
+    from .state import make_state
+
+    rows = []
+    out(f"{'cells':>6} {'dtype':>8} {'scheme':>14} {'compile/s':>9} {'ms/step':>8} "
+        f"{'cell-steps/s':>12} {'s per sim-min':>13} {'pairs':>8} {'contacts':>8} {'prunes':>6}")
+    for dtype_name in dtypes:
+        if dtype_name == "float64":
+            jax.config.update("jax_enable_x64", True)
+        dtype = jnp.float64 if dtype_name == "float64" else jnp.float32
+        for scheme in schemes:
+            cfg = parse_config({"model": {"mode": mode},
+                                "run": {"scheme": scheme, "dtype": dtype_name,
+                                        **({"dt_s": dt} if dt else {})}})
+            for n_cells in sizes:
+                r, n, l = packed_colony(n_cells, cfg.params)
+                m = len(l)
+                cap = 1 << int(np.ceil(np.log2(m * 1.25)))
+                state = make_state(r, n, l, float(cfg.params.alpha_mean), capacity=cap, dtype=dtype)
+                carry = SimCarry(cells=state, t=jnp.asarray(0.0, dtype), next_id=jnp.int32(m),
+                                 n_removed=jnp.int32(0), n_divisions=jnp.int32(0),
+                                 slot_overflow=jnp.asarray(False), max_move=jnp.asarray(0.0, dtype),
+                                 events=empty_events(cap, dtype), h=jnp.asarray(cfg.run.dt, dtype),
+                                 n_substeps=jnp.int32(0), n_failed=jnp.int32(0))
+                run = _Run(cfg, dtype, jax.random.PRNGKey(0))
+                run.regrid(carry)
+                t0 = time.perf_counter()
+                c1, _ = run.chunk(carry, steps)
+                jax.block_until_ready(c1.cells.r)
+                compile_s = time.perf_counter() - t0
+                times = []
+                for _ in range(repeats):
+                    t0 = time.perf_counter()
+                    c1, ps = run.chunk(carry, steps)
+                    jax.block_until_ready(c1.cells.r)
+                    times.append(time.perf_counter() - t0)
+                per_step = float(np.median(times)) / steps
+                pairs = int(np.sum(np.asarray(ps.nbrs.idx[0]) < cap))
+                contacts = int(np.sum(np.asarray(ps.contacts.pairs[0]) < cap))
+                row = dict(cells=m, dtype=dtype_name, scheme=scheme, compile_s=compile_s - per_step * steps,
+                           ms_per_step=1e3 * per_step, cell_steps_per_s=m / per_step,
+                           s_per_sim_min=per_step * 60.0 / cfg.run.dt, pairs=pairs, contacts=contacts,
+                           prunes=int(ps.contacts.n_prunes), dt=cfg.run.dt)
+                rows.append(row)
+                out(f"{m:6d} {dtype_name:>8} {scheme:>14} {row['compile_s']:9.2f} {row['ms_per_step']:8.3f} "
+                    f"{row['cell_steps_per_s']:12.3g} {row['s_per_sim_min']:13.3f} {pairs:8d} {contacts:8d} "
+                    f"{row['prunes']:6d}")
+    return rows

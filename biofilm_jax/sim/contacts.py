@@ -1,0 +1,257 @@
+"""Contact list: the pairs that can touch within a skin, kept up to date inside jit.
+
+The jax-md neighbour list (`neighbors`) finds pairs by in-plane *centre*
+distance below 2R + ℓ_max: in a verticalized core, where cells stand on a
+footprint of one diameter, that is ~25 pairs per cell for ~6 real contacts.
+Evaluating forces and stiffness blocks on all of them every step is most of
+a step's work.  So the stepper evaluates them on a second, pruned list — a
+Verlet list of *segments* — built from the jax-md list:
+
+    listed  ⇔  d_ij < 2R + s        (d_ij the centre-line distance, s the skin)
+
+and kept valid by a bound on how far each cell's centre line has moved:
+
+* every point of cell i's centre line lies within
+      b_i = b0_i + |r_i − r0_i| + (ℓ_i/2)|n_i − n0_i| + (ℓ_i − ℓ0_i)/2
+  of the centre line (r0_i, n0_i, ℓ0_i) it had at the prune (the point at s
+  is within |Δr| + |s||Δn| of the point at s clipped to ±ℓ0/2, which is
+  within (ℓ − ℓ0)/2 of it: cells only grow); b0 = 0 after a prune.  The bound
+  uses the *net* displacement, not the path: a cell that jitters in place
+  (vertical neighbours whose closest points jump between ends as they pass
+  through parallel) does not force prunes;
+* an unlisted pair had d_ij ≥ 2R + s, so now d_ij ≥ 2R + s − b_i − b_j, and
+  it cannot touch while 2 max_i b_i < s: the list is re-pruned (and the jax-md
+  list updated first) as soon as that fails;
+* a division puts daughter a in the mother's slot and daughter b in a free
+  slot; both centre lines lie *inside* the mother's, so each daughter's
+  contacts are among the mother's listed pairs (plus the pair of sisters):
+  the list gets, for every listed pair (m, j) of a dividing mother m, the pair
+  (b, j) — (b_m, b_j) too if j divides as well — and (m, b).  Each
+  daughter's reference becomes its own birth state, with b0 = b_m plus
+  (ℓ_d/2)|n_d − n_m| for the random in-plane turn it is born with.  So a
+  division costs no prune;
+* a removed cell's pairs are dropped (its slot may be reused by a daughter).
+
+Every listed pair is evaluated exactly (extra pairs contribute zero), so the
+forces are those of the full neighbour list; the tests compare them.  When the
+division pairs do not fit in the buffer, a prune is forced at the next step
+(which rebuilds from the jax-md list, where the new slots are found); only a
+prune that does not fit raises ``overflow``, and the host grows the buffer.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from ..physics.energy import gather_pairs
+from ..physics.geometry import closest_parameters
+
+__all__ = ["ContactList", "centre_line_move", "empty_contacts", "segment_distances", "prune", "needs_prune",
+           "drop_dead", "add_division_pairs", "DensePairs", "ListedPairs"]
+
+
+def centre_line_move(dr, dn, l):
+    """Largest displacement of any point of each centre line under (Δr, Δn): |Δr| + (ℓ/2)|Δn| (μm)."""
+    return jnp.sqrt(jnp.sum(dr * dr, -1)) + 0.5 * l * jnp.sqrt(jnp.sum(dn * dn, -1))
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class ContactList:
+    """Fixed-size list of unordered pairs that may touch (see module docstring).
+
+    Attributes:
+      pairs: (2, P) int32 slot indices; unused entries hold N (the capacity).
+      count: int32, entries [0, count) are in use (some may be dropped, = N).
+      r_ref, n_ref, l_ref: (N, 3), (N, 3), (N,) reference state of each slot
+        (at the prune, or at birth); b0: (N,) μm, bound at the reference.
+      stale: bool, force a prune before the next force evaluation.
+      overflow: bool, a prune found more than P pairs (the host grows P).
+      n_prunes: int32, prunes so far in this chunk (diagnostics).
+    """
+
+    pairs: Any
+    count: Any
+    r_ref: Any
+    n_ref: Any
+    l_ref: Any
+    b0: Any
+    stale: Any
+    overflow: Any
+    n_prunes: Any
+
+    @property
+    def size(self) -> int:
+        return self.pairs.shape[1]
+
+    def bound(self, r, n, l):
+        """b_i (μm): how far any point of each centre line may be from the listed geometry."""
+        return self.b0 + centre_line_move(r - self.r_ref, n - self.n_ref, l) + 0.5 * (l - self.l_ref)
+
+
+def empty_contacts(capacity: int, size: int, dtype) -> ContactList:
+    """An empty, stale list (the first step prunes it)."""
+    z3 = jnp.zeros((capacity, 3), dtype)
+    z = jnp.zeros((capacity,), dtype)
+    return ContactList(pairs=jnp.full((2, size), capacity, jnp.int32), count=jnp.int32(0),
+                       r_ref=z3, n_ref=z3, l_ref=z, b0=z, stale=jnp.asarray(True),
+                       overflow=jnp.asarray(False), n_prunes=jnp.int32(0))
+
+
+def segment_distances(r, n, l, alive, pairs):
+    """Centre-line distances d_ij of the listed pairs, (M,) μm (no gradient); +inf for
+    masked pairs (padding, dead or non-finite cells; see `energy.gather_pairs`).
+
+    Args: r, n (N, 3); l (N,); alive (N,); pairs (2, M).
+    """
+    valid, _, (ri, ni, li, rj, nj, lj) = gather_pairs(r, n, l, alive, pairs)
+    sig, tau = jax.vmap(closest_parameters)(ri, ni, li, rj, nj, lj)
+    d = (ri + (0.5 * li * sig)[:, None] * ni) - (rj + (0.5 * lj * tau)[:, None] * nj)
+    return jnp.where(valid, jnp.sqrt(jnp.sum(d * d, -1)), jnp.inf)
+
+
+def prune(candidates, r, n, l, alive, R, skin, size: int, n_prunes):
+    """Contact list of the candidate pairs (jax-md idx, (2, M)) with d_ij < 2R + skin.
+
+    Returns a fresh `ContactList` of ``size`` entries, referenced to the current state; ``overflow``
+    when more pairs qualify than fit (those beyond ``size`` are not listed).
+    """
+    N = r.shape[0]
+    keep = segment_distances(r, n, l, alive, candidates) < 2.0 * R + skin
+    rank = jnp.cumsum(keep, dtype=jnp.int32) - 1
+    slot = jnp.where(keep, rank, size)
+    pairs = jnp.full((2, size), N, jnp.int32)
+    pairs = pairs.at[:, slot].set(candidates.astype(jnp.int32), mode="drop")
+    count = jnp.sum(keep, dtype=jnp.int32)
+    return ContactList(pairs=pairs, count=jnp.minimum(count, size), r_ref=r, n_ref=n, l_ref=l,
+                       b0=jnp.zeros_like(l), stale=jnp.asarray(False), overflow=count > size,
+                       n_prunes=n_prunes + 1)
+
+
+def needs_prune(cl: ContactList, cells, skin):
+    """True when the list may miss a contact (2 max b_i ≥ skin over live cells), or is stale."""
+    b = jnp.where(cells.alive, cl.bound(cells.r, cells.n, cells.l), 0.0)
+    return cl.stale | (2.0 * jnp.max(b) >= skin)
+
+
+def drop_dead(cl: ContactList, alive) -> ContactList:
+    """Drop the pairs of empty slots (removed cells), so a reused slot starts clean."""
+    N = alive.shape[0]
+    i, j = cl.pairs[0], cl.pairs[1]
+    ok = (i < N) & (j < N)
+    ok = ok & alive[jnp.minimum(i, N - 1)] & alive[jnp.minimum(j, N - 1)]
+    return dataclasses.replace(cl, pairs=jnp.where(ok[None], cl.pairs, N))
+
+
+def add_division_pairs(cl: ContactList, divided, target, before, after) -> ContactList:
+    """Pairs and references of the new daughters (module docstring).
+
+    Args:
+      divided: (N,) bool, mothers that divided; target: (N,) int, slot of
+        daughter b (daughter a takes the mother's slot).
+      before: (r, n, l) of the mothers just before division; after: the
+        `CellState` after division.
+
+    For a listed (i, j): (t_i, j) if i divided, (i, t_j) if j divided, (t_i, t_j)
+    if both; and (m, t_m) for every division.  Entries that do not fit are not
+    written and the list is marked stale (a prune at the next step finds them).
+    """
+    N = divided.shape[0]
+    P = cl.size
+    i, j = cl.pairs[0], cl.pairs[1]
+    ok = (i < N) & (j < N)
+    ic, jc = jnp.minimum(i, N - 1), jnp.minimum(j, N - 1)
+    di = ok & divided[ic]
+    dj = ok & divided[jc]
+    ti, tj = target[ic], target[jc]
+    # three kinds of new entries per listed pair, then one per division
+    kinds = [(di, ti, jc), (dj, ic, tj), (di & dj, ti, tj),
+             (divided, jnp.arange(N, dtype=jnp.int32), target)]
+    flags = jnp.concatenate([k[0] for k in kinds])
+    a = jnp.concatenate([k[1] for k in kinds]).astype(jnp.int32)
+    b = jnp.concatenate([k[2] for k in kinds]).astype(jnp.int32)
+    rank = jnp.cumsum(flags, dtype=jnp.int32) - 1
+    slot = jnp.where(flags, cl.count + rank, P)
+    pairs = cl.pairs.at[0, slot].set(a, mode="drop").at[1, slot].set(b, mode="drop")
+    total = cl.count + jnp.sum(flags, dtype=jnp.int32)
+
+    # references: each daughter's birth state, with its mother's bound plus its turn
+    r_m, n_m, l_m = before
+    b_m = cl.bound(r_m, n_m, l_m)
+    tgt = jnp.where(divided, target, N)
+
+    def at_daughters(x):  # the mother's value at both daughters' slots
+        return jnp.where(divided.reshape((N,) + (1,) * (x.ndim - 1)), x, 0).at[tgt].set(x, mode="drop")
+
+    born = divided.at[tgt].set(True, mode="drop")
+    dn = after.n - at_daughters(n_m)
+    turn = 0.5 * after.l * jnp.sqrt(jnp.sum(dn * dn, -1))
+    live = born[:, None]
+    return dataclasses.replace(
+        cl, pairs=pairs, count=jnp.minimum(total, P), stale=cl.stale | (total > P),
+        r_ref=jnp.where(live, after.r, cl.r_ref), n_ref=jnp.where(live, after.n, cl.n_ref),
+        l_ref=jnp.where(born, after.l, cl.l_ref), b0=jnp.where(born, at_daughters(b_m) + turn, cl.b0))
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class DensePairs:
+    """All pairs of a fixed capacity (small colonies; pure, vmap- and grad-able)."""
+
+    pairs: Any
+
+    def refresh(self, cells, params):
+        return self, self.pairs
+
+    def dropped(self, alive):
+        return self
+
+    def divided(self, ok, target, before, after):
+        return self
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class ListedPairs:
+    """The jax-md neighbour list and the contact list pruned from it (module docstring).
+
+    Attributes:
+      nbrs: jax-md ``NeighborList`` of in-plane centres (cutoff 2R + ℓ_max + skin).
+      contacts: `ContactList`.
+      origin: (2,) offset of the colony in jax-md's box; park: (N, 2) parking
+        positions of empty slots (see `neighbors`).
+      skin: μm, the contact list's skin s.
+    """
+
+    nbrs: Any
+    contacts: ContactList
+    origin: Any
+    park: Any
+    skin: Any
+
+    def positions(self, cells):
+        xy = cells.r[:, :2] + self.origin
+        return jnp.where(cells.alive[:, None], xy, self.park)
+
+    def refresh(self, cells, params):
+        """Re-prune when the list may miss a contact; return (self, pairs (2, P))."""
+
+        def redo(s):
+            nbrs = s.nbrs.update(s.positions(cells))
+            cl = prune(nbrs.idx, cells.r, cells.n, cells.l, cells.alive, params.R, s.skin,
+                       s.contacts.size, s.contacts.n_prunes)
+            cl = dataclasses.replace(cl, overflow=cl.overflow | s.contacts.overflow)
+            return dataclasses.replace(s, nbrs=nbrs, contacts=cl)
+
+        s = jax.lax.cond(needs_prune(self.contacts, cells, self.skin), redo, lambda s: s, self)
+        return s, s.contacts.pairs
+
+    def dropped(self, alive):
+        return dataclasses.replace(self, contacts=drop_dead(self.contacts, alive))
+
+    def divided(self, ok, target, before, after):
+        return dataclasses.replace(self, contacts=add_division_pairs(self.contacts, ok, target, before, after))

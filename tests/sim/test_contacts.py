@@ -1,0 +1,201 @@
+"""The stepper's fast paths against the plain definitions they replace.
+
+* `colony.mechanics_forces` (closest points once, surface forces and Hessian
+  in one pass) gives the forces of `energy.generalized_forces` (``jax.grad``
+  of the total energy S16) and the Gauss–Newton blocks of a per-pair numpy
+  sum of φ''(δ) u uᵀ, u = (ê, s ê), φ(δ) = E0 R^{1/2} δ^{5/2} (so
+  φ'' = (15/4) E0 R^{1/2} δ^{1/2}).
+* The entry-by-entry implicit solve (`mobility.implicit_displacements`) solves
+  (M/dt + D) Δq = f + λ (0, n), n·Δn = 0: checked against a 7×7 KKT solve
+  in numpy.
+* The contact list (`contacts`): a colony that grows, divides, loses a
+  detached cell and reuses its slot follows, step for step, the same
+  trajectory with the contact list as with *all* pairs (float64, so any
+  missed contact would show as an O(1) difference, far above round-off).
+"""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from biofilm_jax.sim.bench import packed_colony
+from biofilm_jax.sim.colony import SimCarry, StepOptions, empty_events, mechanics_forces, simulate_dense
+from biofilm_jax.config import parse_config
+from biofilm_jax.physics.energy import all_pairs, generalized_forces
+from biofilm_jax.physics.geometry import closest_parameters
+from biofilm_jax.physics.mobility import friction_coefficients, friction_matrix, implicit_displacements, implicit_solve
+from biofilm_jax.params import default_params
+from biofilm_jax.sim.run import _Run
+from biofilm_jax.sim.state import make_state
+from biofilm_jax.physics.stiffness import contact_gn_blocks, packed_stiffness, surface_hessian_zn
+
+
+def cluster(dtype, m=12, seed=3):
+    """A jammed little cluster: overlapping, tilted and one detached cell, two empty slots."""
+    rng = np.random.default_rng(seed)
+    p = default_params("quasi3d", dtype=dtype)
+    R = float(p.R)
+    r = np.c_[rng.uniform(-2.5, 2.5, (m, 2)), R - 0.03 + rng.uniform(-0.02, 0.3, m)]
+    r[-1, 2] = 3.0  # detached
+    th = rng.uniform(0, np.pi, m)
+    tilt = rng.uniform(0, 0.6, m)
+    n = np.c_[np.cos(th) * np.cos(tilt), np.sin(th) * np.cos(tilt), np.sin(tilt)]
+    l = rng.uniform(0.8, 3.0, m)
+    return make_state(r, n, l, 1e-4, capacity=m + 2, dtype=dtype), p
+
+
+def test_fused_forces_equal_grad_of_total_energy_and_gn_blocks_equal_numpy_sum():
+    cells, p = cluster(jnp.float64)
+    pairs = all_pairs(cells.capacity)
+    F, G, S, surface = mechanics_forces(cells, pairs, p)
+    F0, G0 = generalized_forces(cells.r, cells.n, cells.l, cells.alive, p, pairs)
+    scale = float(jnp.max(jnp.abs(F0)))
+    assert scale > 1.0  # there are contacts
+    np.testing.assert_allclose(np.asarray(F), np.asarray(F0), atol=1e-10 * scale)
+    np.testing.assert_allclose(np.asarray(G), np.asarray(G0), atol=1e-10 * scale)
+    np.testing.assert_allclose(np.stack(surface, -1), np.stack(surface_hessian_zn(cells.r, cells.n, cells.l, p), -1),
+                               rtol=1e-10, atol=1e-8)
+
+    # numpy reference of Σ_j φ''(δ) u uᵀ
+    r, n, l, alive = (np.asarray(a) for a in (cells.r, cells.n, cells.l, cells.alive))
+    R, E0 = float(p.R), float(p.E0)
+    ref = np.zeros((cells.capacity, 6, 6))
+    n_contacts = 0
+    for i in range(cells.capacity):
+        for j in range(i + 1, cells.capacity):
+            if not (alive[i] and alive[j]):
+                continue
+            sig, tau = (float(x) for x in closest_parameters(r[i], n[i], l[i], r[j], n[j], l[j]))
+            si, sj = 0.5 * l[i] * sig, 0.5 * l[j] * tau
+            d = (r[i] + si * n[i]) - (r[j] + sj * n[j])
+            delta = 2 * R - np.linalg.norm(d)
+            if delta <= 0:
+                continue
+            n_contacts += 1
+            e = d / np.linalg.norm(d)
+            w = 15 / 4 * E0 * np.sqrt(R) * np.sqrt(delta)
+            for k, s in ((i, si), (j, sj)):
+                u = np.r_[e, s * e]
+                ref[k] += w * np.outer(u, u)
+    assert n_contacts >= 5
+    D = np.asarray(contact_gn_blocks(cells.r, cells.n, cells.l, cells.alive, p, pairs))
+    np.testing.assert_allclose(D, ref, rtol=1e-10, atol=1e-10 * np.abs(ref).max())
+
+
+def kkt_step(M6, D6, F, G, n, dt):
+    """Reference: (M/dt + D) Δq = (F, G) + λ (0, n), (0, n)·Δq = 0, as one 7×7 system."""
+    c = np.r_[np.zeros(3), n]
+    K = np.zeros((7, 7))
+    K[:6, :6], K[:6, 6], K[6, :6] = M6 / dt + D6, -c, c
+    sol = np.linalg.solve(K, np.r_[F, G, 0.0])
+    return sol[:3], sol[3:6]
+
+
+@pytest.mark.parametrize("dt", [1e-3, 2.0])
+def test_implicit_solve_matches_kkt(dt, rng):
+    cells, p = cluster(jnp.float64)
+    N = cells.capacity
+    K = friction_coefficients(cells.r, cells.n, cells.l, p)
+    A = rng.normal(size=(N, 6, 6))
+    D = np.einsum("nij,nkj->nik", A, A) * 50.0  # random PSD blocks
+    F, G = rng.normal(size=(N, 3)) * 10, rng.normal(size=(N, 3)) * 5
+    dr, dn = implicit_displacements(jnp.asarray(F), jnp.asarray(G), cells.n, K, jnp.asarray(D), dt, cells.alive)
+    M6 = np.asarray(friction_matrix(K))
+    for i in range(N):
+        if not cells.alive[i]:
+            assert np.all(np.asarray(dr[i]) == 0) and np.all(np.asarray(dn[i]) == 0)
+            continue
+        wr, wn = kkt_step(M6[i], D[i], F[i], G[i], np.asarray(cells.n[i]), dt)
+        scale = max(np.abs(wr).max(), np.abs(wn).max())
+        np.testing.assert_allclose(np.asarray(dr[i]), wr, atol=1e-9 * scale)
+        np.testing.assert_allclose(np.asarray(dn[i]), wn, atol=1e-9 * scale)
+
+
+def test_packed_stiffness_solve_equals_assembled_one(rng):
+    cells, p = cluster(jnp.float64)
+    N = cells.capacity
+    pairs = all_pairs(N)
+    F, G, S, (hzz, hzn, hnn) = mechanics_forces(cells, pairs, p)
+    K = friction_coefficients(cells.r, cells.n, cells.l, p)
+    kappa = jnp.asarray(rng.uniform(0, 3, N))
+    D = contact_gn_blocks(cells.r, cells.n, cells.l, cells.alive, p, pairs)
+    D = D.at[:, 2, 2].add(hzz).at[:, 2, 5].add(hzn).at[:, 5, 2].add(hzn).at[:, 5, 5].add(hnn)
+    D = D.at[:, jnp.arange(3, 6), jnp.arange(3, 6)].add(kappa[:, None])
+    a = implicit_displacements(F, G, cells.n, K, D, 2.0, cells.alive)
+    b = implicit_solve(F, G, cells.n, K, packed_stiffness(S, (hzz, hzn, hnn), kappa), 2.0, cells.alive)
+    for x, y in zip(a, b):
+        np.testing.assert_allclose(np.asarray(y), np.asarray(x), rtol=1e-12, atol=1e-14)
+
+
+def dividing_colony(n_cells=40):
+    """Packed horizontal cells of random length up to ℓ_div (many divide within minutes),
+    plus one detached cell (removed at the first step: its slot is then reused)."""
+    cfg = parse_config({"model": {"mode": "quasi3d"}, "run": {"dtype": "float64", "dt_s": 2.0}})
+    p = cfg.params
+    r, n, l = packed_colony(n_cells, p, seed=1)
+    rng = np.random.default_rng(5)
+    l = rng.uniform(float(p.l0), 0.999 * float(p.l_div), len(l))
+    r[:, 0] *= 1.3  # room for the longer cells
+    r = np.r_[r, [[0.0, 0.0, 4.0]]]
+    n = np.r_[n, [[1.0, 0.0, 0.0]]]
+    l = np.r_[l, 1.0]
+    m = len(l)
+    cap = 128
+    state = make_state(r, n, l, float(p.alpha_mean), capacity=cap, dtype=jnp.float64)
+    state = state.replace(alpha=jnp.where(state.alive, float(p.alpha_mean), 0.0))
+    carry = SimCarry(cells=state, t=jnp.asarray(0.0), next_id=jnp.int32(m), n_removed=jnp.int32(0),
+                     n_divisions=jnp.int32(0), slot_overflow=jnp.asarray(False), max_move=jnp.asarray(0.0),
+                     events=empty_events(cap, jnp.float64), h=jnp.asarray(2.0), n_substeps=jnp.int32(0),
+                     n_failed=jnp.int32(0))
+    return cfg, carry
+
+
+def listed_and_dense(cfg, carry, n_steps):
+    """The same chunk with the contact list (host driver) and with all pairs."""
+    run = _Run(cfg, jnp.float64, jax.random.PRNGKey(0))
+    run.regrid(carry)
+    listed, ps = run.chunk(carry, n_steps)
+    dense = jax.jit(simulate_dense, static_argnames=("n_steps", "opts"))(
+        carry, run.params, jnp.asarray(cfg.run.dt), run.key, n_steps=n_steps, opts=run.opts)
+    return listed, ps, dense
+
+
+def test_contact_list_run_follows_the_all_pairs_run():
+    cfg, carry = dividing_colony()
+    listed, ps, dense = listed_and_dense(cfg, carry, 300)
+    # the scenario exercised what it is meant to
+    assert int(listed.n_removed) == 1
+    assert int(listed.n_divisions) >= 10
+    assert int(ps.contacts.n_prunes) >= 2  # pruned again within the chunk
+    assert not bool(ps.contacts.overflow) and not bool(ps.nbrs.did_buffer_overflow)
+    assert int(dense.n_divisions) == int(listed.n_divisions)
+    a, b = listed.cells, dense.cells
+    np.testing.assert_array_equal(np.asarray(a.alive), np.asarray(b.alive))
+    np.testing.assert_array_equal(np.asarray(a.id), np.asarray(b.id))
+    alive = np.asarray(a.alive)
+    np.testing.assert_allclose(np.asarray(a.r)[alive], np.asarray(b.r)[alive], atol=1e-9)
+    np.testing.assert_allclose(np.asarray(a.n)[alive], np.asarray(b.n)[alive], atol=1e-9)
+    # there were contacts to miss: overlapping pairs at the end
+    from biofilm_jax.sim.contacts import segment_distances
+
+    d = np.asarray(segment_distances(a.r, a.n, a.l, a.alive, ps.contacts.pairs))
+    listed_ok = np.asarray(ps.contacts.pairs[0]) < a.capacity
+    assert int(np.sum(listed_ok & (d < 2 * float(cfg.params.R)))) >= 20
+
+
+def test_contact_list_run_follows_the_all_pairs_run_adaptive():
+    """The same with the "adaptive" scheme, which re-checks the list before every substep."""
+    cfg, carry = dividing_colony()
+    cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, scheme="adaptive", tol=1e-3))
+    n_steps = 40
+    listed, ps, dense = listed_and_dense(cfg, carry, n_steps)
+    assert int(listed.n_substeps) > n_steps and int(listed.n_failed) == 0
+    assert int(listed.n_substeps) == int(dense.n_substeps)
+    assert int(listed.n_divisions) >= 1 and int(listed.n_removed) == 1
+    alive = np.asarray(listed.cells.alive)
+    np.testing.assert_array_equal(alive, np.asarray(dense.cells.alive))
+    np.testing.assert_allclose(np.asarray(listed.cells.r)[alive], np.asarray(dense.cells.r)[alive], atol=1e-9)
+    np.testing.assert_allclose(np.asarray(listed.cells.n)[alive], np.asarray(dense.cells.n)[alive], atol=1e-9)

@@ -1,0 +1,251 @@
+"""The colony simulator: growth law, bookkeeping, capacity growth, reproducibility,
+resume, differentiability, vmap, bad input.
+
+These runs are small (tens to a few hundred cells, ≤ 4 h) so the suite stays
+fast; the full default run is in `test_verticalization.py` (marked slow).
+"""
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from biofilm_jax.config import parse_config
+from biofilm_jax.io import RunFile
+from biofilm_jax.sim.run import StepTooLargeError, initial_carry, resume, simulate
+from biofilm_jax.sim.colony import StepOptions, simulate_dense
+
+
+def cfg_for(mode="quasi3d", **run):
+    base = {"t_end_h": 2.0, "dt_s": 2.0, "frame_interval_min": 10, "dtype": "float64"}
+    base.update(run)
+    return parse_config({"model": {"mode": mode}, "run": base})
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    path = tmp_path_factory.mktemp("runs") / "small.h5"
+    cfg = cfg_for(t_end_h=2.5, capacity=4)
+    res = simulate(cfg, path, progress=False)
+    return cfg, path, res
+
+
+def test_bookkeeping_every_frame(small_run):
+    """Each division adds one cell, each removal takes one: n_founders + divisions =
+    alive + removed, at every frame; the event tables hold every event."""
+    cfg, path, res = small_run
+    rf = RunFile(path)
+    assert rf.n_frames == 1 + 15
+    assert np.all(rf.counts + rf.n_removed == cfg.init.n_cells + rf.n_divisions)
+    ev = rf.events()
+    assert len(ev["divisions"]["t"]) == rf.n_divisions[-1]
+    assert len(ev["removals"]["t"]) == rf.n_removed[-1]
+    last = rf.frame(-1)
+    assert len(np.unique(last["id"])) == len(last["id"])
+    # every live cell's parent divided, at the cell's birth time
+    mothers = dict(zip(ev["divisions"]["d1"], ev["divisions"]["mother"]))
+    mothers.update(zip(ev["divisions"]["d2"], ev["divisions"]["mother"]))
+    for i, p in zip(last["id"], last["parent"]):
+        assert p == -1 or mothers[i] == p
+    assert res.summary["capacity"] >= 16 > res.summary["n_alive"] / 4  # grew from 4, twice
+
+
+def test_capacity_growth_loses_nothing_and_changes_nothing(small_run, tmp_path):
+    """The run above started at capacity 4 and grew several times (chunks redone, the
+    neighbour list re-allocated each time); a run with enough capacity from the start
+    must give the same cells.  Slots are filled lowest first in both, so the same cell
+    sits in the same slot; what differs is the compiled program (array sizes, hence
+    XLA's fusion and the order of the jax-md pairs), so agreement is to round-off:
+    measured 6e-14 μm over this window in float64, asserted below 1e-11."""
+    cfg, _, res = small_run
+    big = simulate(dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, capacity=512)),
+                   None, progress=False)
+    a, b = res.cells, big.cells
+    assert sorted(a["id"]) == sorted(b["id"])
+    ia, ib = np.argsort(a["id"]), np.argsort(b["id"])
+    for k in ("parent", "t_birth", "alpha"):
+        np.testing.assert_array_equal(a[k][ia], b[k][ib], err_msg=k)
+    np.testing.assert_allclose(a["r"][ia], b["r"][ib], rtol=0, atol=1e-11)
+    np.testing.assert_allclose(a["n"][ia], b["n"][ib], rtol=0, atol=1e-11)
+    np.testing.assert_allclose(a["l"][ia], b["l"][ib], rtol=1e-12)
+
+
+def test_same_seed_same_frames_and_other_seed_differs(small_run):
+    cfg, path, res = small_run
+    again = simulate(cfg, None, progress=False)
+    assert np.array_equal(np.sort(again.cells["id"]), np.sort(res.cells["id"]))
+    assert np.array_equal(again.cells["r"], res.cells["r"])
+    other = simulate(dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, seed=1)), None, progress=False)
+    assert not np.array_equal(np.sort(other.cells["alpha"]), np.sort(res.cells["alpha"]))
+
+
+def test_resume_reproduces_uninterrupted_run(small_run, tmp_path):
+    cfg, path, res = small_run
+    part = tmp_path / "part.h5"
+    simulate(cfg, part, progress=False, stop_after_frames=7)
+    assert RunFile(part).n_frames == 8
+    resume(part, progress=False)
+    a, b = RunFile(part), RunFile(path)
+    assert a.n_frames == b.n_frames
+    assert np.array_equal(a.times, b.times)
+    for k in (8, 12, -1):
+        fa, fb = a.frame(k), b.frame(k)
+        assert np.array_equal(fa["id"], fb["id"])
+        assert np.array_equal(fa["r"], fb["r"]) and np.array_equal(fa["n"], fb["n"])
+    assert np.array_equal(a.events()["divisions"]["d2"], b.events()["divisions"]["d2"])
+
+
+def euler_lotka_rate(alpha_mean, alpha_sd, c):
+    """Λ with 2 E[exp(−Λ c/α)] = 1: the asymptotic growth rate of a population whose
+    cells divide after τ = c/α (S4–S5: c = ln((ℓ_div + 4R/3)/(ℓ0 + 4R/3))), α drawn
+    independently at birth from N(⟨α⟩, sd²) (floored at 10⁻³⟨α⟩)."""
+    x, w = np.polynomial.hermite_e.hermegauss(80)
+    a = np.maximum(alpha_mean + alpha_sd * x, 1e-3 * alpha_mean)
+    w = w / w.sum()
+    lo, hi = 0.1 * alpha_mean, 3 * alpha_mean
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if 2 * np.sum(w * np.exp(-mid * c / a)) > 1:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def test_population_grows_at_the_euler_lotka_rate(tmp_path):
+    """Full 3D (no cell is removed): N(t) from 1 cell over 6.2 doublings.  The fitted
+    slope of ln N over the last 4 doublings must match Λ (Euler–Lotka, above) within
+    the spread expected from ~100 random division times (±8 %)."""
+    cfg = cfg_for("full3d", t_end_h=6.2 * 35 / 60, dt_s=0.25, frame_interval_min=5, capacity=128)
+    path = tmp_path / "g.h5"
+    simulate(cfg, path, progress=False)
+    rf = RunFile(path)
+    p = cfg.params
+    c = math.log((float(p.l_div) + 4 * 0.8 / 3) / (float(p.l0) + 4 * 0.8 / 3))
+    lam = euler_lotka_rate(float(p.alpha_mean), float(p.alpha_sd), c)
+    assert lam == pytest.approx(math.log(2) / 2100, rel=0.05)
+    t, N = rf.times, rf.counts
+    assert rf.n_removed[-1] == 0 and N[-1] >= 40
+    sel = t >= 2.5 * 2100
+    slope = np.polyfit(t[sel], np.log(N[sel]), 1)[0]
+    assert slope == pytest.approx(lam, rel=0.08)
+
+
+def test_step_too_large_is_a_clear_error(tmp_path):
+    """Explicit Euler far beyond its stability limit (τ = η0/3E = 23 ms in full 3D)."""
+    cfg = cfg_for("full3d", t_end_h=0.5, dt_s=1.0, scheme="euler", frame_interval_min=5,
+                  capacity=16)
+    cfg = dataclasses.replace(cfg, init=dataclasses.replace(cfg.init, n_cells=2, spacing=1.0))
+    path = tmp_path / "bad.h5"
+    with pytest.raises(StepTooLargeError, match=r"reduce run.dt_s"):
+        simulate(cfg, path, progress=False)
+    assert RunFile(path).n_frames >= 1  # readable, frames up to the failure
+
+
+def test_blowup_locator_names_time_quantity_and_cell():
+    """A chunk that produces a non-finite state is replayed step by step: the error names
+    the first bad step's time, the quantity and the cell by id (here a cell whose
+    height is made NaN at t = 0 gives NaN positions at the first step, t = dt)."""
+    from biofilm_jax.sim.integrate import NonFiniteStateError
+    from biofilm_jax.sim.run import _Run, _locate_blowup
+
+    cfg = cfg_for("full3d", capacity=8)
+    cfg = dataclasses.replace(cfg, init=dataclasses.replace(cfg.init, n_cells=3, spacing=2.2))
+    key = jax.random.PRNGKey(0)
+    carry = initial_carry(cfg, jnp.float64, 8, key)
+    run = _Run(cfg, jnp.float64, key)
+    run.regrid(carry)
+    bad = dataclasses.replace(carry, cells=carry.cells.replace(r=carry.cells.r.at[1, 2].set(jnp.nan)))
+    with pytest.raises(NonFiniteStateError, match=r"non-finite r\S* = nan of cell id 1 at t = 2 s"):
+        _locate_blowup(run, bad, 5, 0.0)
+
+
+def few_cell_carry(dtype=jnp.float64, mode="full3d"):
+    cfg = cfg_for(mode)
+    cfg = dataclasses.replace(cfg, init=dataclasses.replace(cfg.init, n_cells=3, spacing=2.2))
+    key = jax.random.PRNGKey(3)
+    carry = initial_carry(cfg, dtype, 8, key)
+    c = carry.cells
+    # tilt the founders a little and press them together so n_z evolves
+    n = c.n.at[:3, 2].set(jnp.array([0.15, -0.1, 0.2]))
+    n = n / jnp.linalg.norm(n, axis=1, keepdims=True)
+    r = c.r.at[:3, 2].add(0.02)
+    return cfg, dataclasses.replace(carry, cells=c.replace(n=n, r=r)), key
+
+
+def test_gradient_of_a_run_wrt_sigma0_matches_finite_differences():
+    """d⟨n_z²⟩/dΣ0 after 3 s (quasi-3D: the tilt relaxes over η0/3E ≈ 2 s, at a rate set
+    by Σ0; no division in the window) by jax.grad through the whole run (60
+    semi-implicit steps), against a central difference of the same run."""
+    cfg, carry, key = few_cell_carry(mode="quasi3d")
+    p = cfg.params.astype(jnp.float64)
+    opts = StepOptions(mode="quasi3d", scheme="semi_implicit")
+
+    def observable(sigma0):
+        out = simulate_dense(carry, p.replace(Sigma0=sigma0), jnp.float64(0.05), key, 60, opts)
+        nz = out.cells.n[:, 2]
+        return jnp.sum(jnp.where(out.cells.alive, nz**2, 0.0)) / jnp.sum(out.cells.alive)
+
+    s0 = jnp.float64(p.Sigma0)
+    g = jax.jit(jax.grad(observable))(s0)
+    h = 1e-4 * float(s0)
+    f = jax.jit(observable)
+    fd = (float(f(s0 + h)) - float(f(s0 - h))) / (2 * h)
+    assert abs(fd) > 1e-6  # the observable does depend on Σ0
+    assert float(g) == pytest.approx(fd, rel=1e-4)
+
+
+def test_vmap_over_l0_is_one_compiled_call():
+    """A batch of ℓ0 values in one jit(vmap(...)) call equals the runs one by one."""
+    cfg, carry, key = few_cell_carry()
+    p = cfg.params.astype(jnp.float64)
+    opts = StepOptions(mode="full3d", scheme="semi_implicit")
+    l0s = jnp.array([0.8, 1.0, 1.4])
+
+    def final_nz(l0):
+        out = simulate_dense(carry, p.replace(l0=l0), jnp.float64(0.05), key, 200, opts)
+        return out.cells.n[:, 2]
+
+    batched = jax.jit(jax.vmap(final_nz))(l0s)
+    assert batched.shape == (3, 8)
+    for k in range(3):
+        assert np.allclose(np.asarray(batched[k]), np.asarray(jax.jit(final_nz)(l0s[k])), atol=1e-12)
+
+
+def test_adaptive_scheme_meets_its_tolerance():
+    """The "adaptive" scheme (error-controlled substeps) against a converged reference.
+
+    Three pressed, tilted quasi-3D cells relax for 6 s (tilt relaxation time
+    η0/(3E) ≈ 2.3 s; they move by ≈ 0.02 μm). Reference: semi-implicit
+    Euler at dt = 0.01 s and 0.005 s, Richardson-extrapolated (first-order
+    scheme: q ≈ 2 q_{dt/2} − q_dt, error O(dt²)). The adaptive run takes 3
+    steps of 2 s with tol = 1e-4 R; each accepted substep's local error is
+    below tol·R, so the global error is bounded by (substeps) × tol × R.
+    """
+    cfg, carry, key = few_cell_carry(mode="quasi3d")
+    p = cfg.params.astype(jnp.float64)
+    run = jax.jit(simulate_dense, static_argnames=("n_steps", "opts"))
+
+    def final(scheme, dt, n, **kw):
+        c = dataclasses.replace(carry, h=jnp.asarray(dt, jnp.float64))
+        return run(c, p, jnp.asarray(dt, jnp.float64), key, n_steps=n,
+                   opts=StepOptions(mode="quasi3d", scheme=scheme, **kw))
+
+    a = final("semi_implicit", 0.01, 600)
+    b = final("semi_implicit", 0.005, 1200)
+    ref = 2.0 * b.cells.r - a.cells.r
+    ad = final("adaptive", 2.0, 3, tol=1e-4, max_substeps=1000)
+    live = np.asarray(carry.cells.alive)
+    motion = np.abs(np.asarray(ref - carry.cells.r)[live]).max()
+    assert motion > 0.01  # the cells did move (≈ 0.02 μm)
+    assert int(ad.n_failed) == 0
+    k = int(ad.n_substeps)
+    assert 3 <= k < 1000
+    err = np.abs(np.asarray(ad.cells.r - ref)[live]).max()
+    assert err <= k * 1e-4 * float(p.R), (err, k)
+    # and it is not trivially loose: the first-order step at the same 2 s is much worse
+    coarse = final("semi_implicit", 2.0, 3)
+    assert np.abs(np.asarray(coarse.cells.r - ref)[live]).max() > 3 * err
