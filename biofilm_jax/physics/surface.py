@@ -189,3 +189,23 @@ def area_moments(r, n, l, R):
         [jnp.sqrt(R) * cos2 * c + math.pi * R * sin2 * p for c, p in zip(cyl, sph)],
         axis=-1,
     )
+
+
+#: A cell is *vertical* when |n_z| exceeds this (the seed's convention, Supplementary
+#: Figs. 2, 10, 16); horizontal otherwise.  The one definition every count uses.
+VERTICAL_NZ = 0.5
+
+
+def touches_surface(r, n, l, R):
+    """True where the centre line reaches below z = R, i.e. the lowest end has δ > 0 (S7):
+    r_z − (ℓ/2)|n_z| < R.  The one surface-contact test: quasi-3D removal is its negation,
+    "surface cells" of every analysis are where it holds.
+
+    Works on numpy and JAX arrays alike.  r, n: (..., 3); l: (...); R: μm → (...) bool.
+    """
+    return r[..., 2] - 0.5 * l * abs(n[..., 2]) < R
+
+
+def is_vertical(n):
+    """|n_z| > VERTICAL_NZ (numpy or JAX).  n: (..., 3) → (...) bool."""
+    return abs(n[..., 2]) > VERTICAL_NZ
