@@ -140,9 +140,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..physics.surface import surface_energy
-from ..sim.integrate import rates
-from ..physics.mobility import advance_orientation, friction_coefficients
+from ...physics.surface import surface_energy
+from ...sim.integrate import rates
+from ...physics.mobility import advance_orientation, friction_coefficients
 
 __all__ = [
     # state and energy
