@@ -1,5 +1,6 @@
 """The agent-based model's physics, S1–S17: pure jax.numpy functions, no host code.
 
+  safe       NaN-safe sqrt, division, norm (mask before the op: finite gradients)
   geometry   closest points of centre-line segments
   surface    cell–surface repulsion and adhesion S7–S11 (exact integrals)
   energy     total energy S16; forces and torques by jax.grad

@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 
 from .geometry import closest_parameters, segment_distance_vector
+from .safe import safe_norm, safe_unit
 from .surface import surface_energy
 
 __all__ = [
@@ -43,17 +44,6 @@ __all__ = [
 ]
 
 
-def _safe_norm(v):
-    s = jnp.sum(v * v, axis=-1)
-    ok = s > 0
-    return jnp.where(ok, jnp.sqrt(jnp.where(ok, s, 1.0)), 0.0)
-
-
-def _unit_or_zero(v):
-    nv = _safe_norm(v)
-    return v / jnp.where(nv > 0, nv, 1.0)[..., None]
-
-
 def pair_overlap(r_i, n_i, l_i, r_j, n_j, l_j, R, closest=None):
     """Overlap δ_ij = 2R − d_ij of two cells (μm); negative when apart (S6).
 
@@ -66,10 +56,10 @@ def pair_overlap(r_i, n_i, l_i, r_j, n_j, l_j, R, closest=None):
     degenerate = dist2 < tiny * tiny
     normal = jnp.cross(n_i, n_j)
     has_normal = normal @ normal > tiny * tiny
-    fallback = jnp.where(has_normal, _unit_or_zero(normal), _unit_or_zero(r_i - r_j))
+    fallback = jnp.where(has_normal, safe_unit(normal), safe_unit(r_i - r_j))
     fallback = jax.lax.stop_gradient(fallback)
     delta_vec = jnp.where(degenerate, delta_vec + tiny * fallback, delta_vec)
-    return 2.0 * R - _safe_norm(delta_vec)
+    return 2.0 * R - safe_norm(delta_vec)
 
 
 def pair_energy(r_i, n_i, l_i, r_j, n_j, l_j, params, closest=None):

@@ -21,6 +21,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from .safe import safe_div
+
 __all__ = ["closest_parameters", "segment_distance_vector", "parallel_tolerance"]
 
 
@@ -32,11 +34,6 @@ def parallel_tolerance(dtype) -> float:
     noise, so the parallel rule (midpoint of the overlap) takes over.
     """
     return float(100.0 * jnp.finfo(dtype).eps)
-
-
-def _safe_div(num, den):
-    ok = den > 0
-    return jnp.where(ok, num / jnp.where(ok, den, 1.0), 0.0)
 
 
 def closest_parameters(r_i, n_i, l_i, r_j, n_j, l_j):
@@ -65,19 +62,19 @@ def closest_parameters(r_i, n_i, l_i, r_j, n_j, l_j):
     generic = det > tol * A * C
 
     # Generic case: stationary point of |d0 + σa − τb|² (lines), then clamp.
-    sigma_line = _safe_div(B * F - C * D, jnp.where(generic, det, 0.0))
+    sigma_line = safe_div(B * F - C * D, det, generic)  # generic implies det > 0
     # Parallel case: projection of segment j onto i's axis spans
     # σ ∈ [(−D − |B|)/A, (−D + |B|)/A]; take the midpoint of its overlap
     # with [−1, 1] (clamped, so disjoint segments give the nearest end).
-    lo = jnp.maximum(-1.0, _safe_div(-D - jnp.abs(B), A))
-    hi = jnp.minimum(1.0, _safe_div(-D + jnp.abs(B), A))
+    lo = jnp.maximum(-1.0, safe_div(-D - jnp.abs(B), A))
+    hi = jnp.minimum(1.0, safe_div(-D + jnp.abs(B), A))
     sigma_par = 0.5 * (lo + hi)
     sigma = jnp.clip(jnp.where(generic, sigma_line, sigma_par), -1.0, 1.0)
     sigma = jnp.where(A > 0, sigma, 0.0)
     # Best τ for this σ, clamped; then best σ for that τ, clamped
     # (the standard two-pass segment–segment algorithm).
-    tau = jnp.clip(_safe_div(B * sigma + F, C), -1.0, 1.0)
-    sigma = jnp.where(A > 0, jnp.clip(_safe_div(B * tau - D, A), -1.0, 1.0), 0.0)
+    tau = jnp.clip(safe_div(B * sigma + F, C), -1.0, 1.0)
+    sigma = jnp.where(A > 0, jnp.clip(safe_div(B * tau - D, A), -1.0, 1.0), 0.0)
     return jax.lax.stop_gradient(sigma), jax.lax.stop_gradient(tau)
 
 

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from .safe import safe_div, safe_sqrt
 from .surface import area_moments
 
 __all__ = ["friction_coefficients", "velocities", "advance_orientation", "friction_matrix",
@@ -68,11 +69,10 @@ def velocities(F, G, n, K):
     """
     k0, k1, k2 = K[..., 0], K[..., 1], K[..., 2]
     det = k0 * k2 - k1 * k1
-    ok = det > 0
-    inv = jnp.where(ok, 1.0 / jnp.where(ok, det, 1.0), 0.0)
+    inv = safe_div(1.0, det)
     num = jnp.sum(n * (k0 * G - k1 * F) * inv, axis=-1)
     den = jnp.sum(k0 * n * n * inv, axis=-1)
-    lam = jnp.where(den > 0, -num / jnp.where(den > 0, den, 1.0), 0.0)
+    lam = safe_div(-num, den)
     Gc = G + lam[..., None] * n
     rdot = (k2 * F - k1 * Gc) * inv
     ndot = (k0 * Gc - k1 * F) * inv
@@ -87,8 +87,7 @@ def advance_orientation(n, ndot, dt):
     """
     ndot = ndot - jnp.sum(ndot * n, axis=-1, keepdims=True) * n
     speed2 = jnp.sum(ndot * ndot, axis=-1, keepdims=True)
-    ok = speed2 > 0
-    speed = jnp.where(ok, jnp.sqrt(jnp.where(ok, speed2, 1.0)), 0.0)
+    speed = safe_sqrt(speed2)
     phi = speed * dt
     # sin(φ)/φ · dt · ṅ, with jnp.sinc(x) = sin(πx)/(πx) smooth at 0
     out = jnp.cos(phi) * n + (dt * jnp.sinc(phi / jnp.pi)) * ndot

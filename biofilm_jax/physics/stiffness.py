@@ -32,15 +32,11 @@ import jax.numpy as jnp
 
 from .energy import gather_pairs
 from .geometry import closest_parameters
+from .safe import safe_div, safe_sqrt
 from .surface import surface_energy
 
 __all__ = ["surface_hessian_zn", "surface_forces_and_hessian", "contact_gn_blocks", "contact_gn_sums",
            "packed_stiffness", "psd_2x2"]
-
-
-def _safe_sqrt(x):
-    ok = x > 0
-    return jnp.where(ok, jnp.sqrt(jnp.where(ok, x, 1.0)), 0.0)
 
 
 def psd_2x2(a, b, c):
@@ -48,15 +44,14 @@ def psd_2x2(a, b, c):
 
     Differentiable everywhere (safe square roots), also for a zero matrix."""
     tr = 0.5 * (a + c)
-    disc = _safe_sqrt(0.25 * (a - c) ** 2 + b * b)
+    disc = safe_sqrt(0.25 * (a - c) ** 2 + b * b)
     l1, l2 = tr + disc, tr - disc  # l1 ≥ l2
     # eigenvector of l1: (b, l1 − a) or (l1 − c, b); pick the better conditioned
     v1x = jnp.where(a >= c, l1 - c, b)
     v1y = jnp.where(a >= c, b, l1 - a)
-    nv = _safe_sqrt(v1x * v1x + v1y * v1y)
-    ok = nv > 0
-    v1x = jnp.where(ok, v1x / jnp.where(ok, nv, 1.0), 1.0)
-    v1y = jnp.where(ok, v1y / jnp.where(ok, nv, 1.0), 0.0)
+    nv = safe_sqrt(v1x * v1x + v1y * v1y)
+    v1x = safe_div(v1x, nv, fill=1.0)  # a zero matrix: v1 = (1, 0)
+    v1y = safe_div(v1y, nv)
     v2x, v2y = -v1y, v1x
     l1p, l2p = jnp.maximum(l1, 0.0), jnp.maximum(l2, 0.0)
     return (l1p * v1x * v1x + l2p * v2x * v2x,
@@ -116,7 +111,7 @@ def _gn_weights(r, n, l, alive, params, pairs, closest):
     dist = jnp.sqrt(jnp.maximum(jnp.sum(d * d, -1), 1e-30))
     e = d / dist[:, None]
     delta = 2.0 * params.R - dist
-    w = 3.75 * params.E0 * jnp.sqrt(params.R) * _safe_sqrt(delta)  # φ''(δ), 0 if apart
+    w = 3.75 * params.E0 * jnp.sqrt(params.R) * safe_sqrt(delta)  # φ''(δ), 0 if apart
     w = jnp.where(valid, w, 0.0)
     return ic, jc, w, e, si, sj
 

@@ -38,6 +38,8 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
+from .safe import safe_div, safe_sqrt
+
 __all__ = [
     "contact_integrals",
     "surface_energy",
@@ -91,11 +93,11 @@ def _contact_quadrature(z, n_z, l, R):
     full = d2 > 0  # an end exactly at δ = 0 takes the partial branch (keeps ∂L_c/∂δ₂)
     d1_safe = jnp.where(touching, d1, 1.0)
     # partial contact: δ₁ − δ₂ > δ₁ > 0, so this division is safe.
-    frac = jnp.where(full, 1.0, d1_safe / jnp.where(full, 1.0, d1_safe - d2))
+    frac = safe_div(d1_safe, d1_safe - d2, ~full, fill=1.0)
     L_c = jnp.where(touching, l * frac, 0.0)
 
     w1 = jnp.sqrt(d1_safe)
-    w2 = jnp.where(full & (d2 > 0), jnp.sqrt(jnp.where(full & (d2 > 0), d2, 1.0)), 0.0)
+    w2 = safe_sqrt(d2, full)
     x = jnp.asarray(_GL_X, dtype=w1.dtype)
     om = jnp.asarray(_GL_W, dtype=w1.dtype)
     w = w2[..., None] + (w1 - w2)[..., None] * x
