@@ -1,4 +1,4 @@
-"""Command line and plot for the single-cell stability analysis (host side).
+"""Command line of the single-cell stability analysis: parsing and printing only.
 
 ``register(subparsers)`` adds
 
@@ -6,7 +6,7 @@
                           [--plot FILE.png | --no-plot]
 
 which prints, for each cylinder length ℓ (μm), the thresholds of
-`biofilm_jax.stability` next to the seed's closed forms (μm, pN, s):
+`biofilm_jax.models.stability` next to the seed's closed forms (μm, pN, s):
 
   l               cylinder length, μm
   p_t             piston pressure at which the tilt mode of S35 goes unstable, pN/μm
@@ -28,19 +28,19 @@ paper) is written to ``stability_thresholds.png`` in the current directory
 (``--plot FILE`` to choose the file, ``--no-plot`` to skip); with ``--json`` a
 plot is written only when ``--plot`` is given.
 
-JAX (with float64) is switched on only inside the handler; matplotlib is
-imported only inside `plot_thresholds` (Agg backend).
+The numbers come from `models.stability.threshold_table` / `stability_rows`, the
+plot from `viz.stability.plot_thresholds`.  JAX (with float64) is switched on only
+inside the handler; matplotlib is imported only inside the plot (Agg backend).
 """
 
 from __future__ import annotations
 
-import functools
 import json
 import math
-import sys
 
-__all__ = ["register", "cmd_stability", "parse_lengths", "stability_rows", "plot_thresholds",
-           "DEFAULT_LENGTHS", "DEFAULT_PLOT"]
+from ..errors import ConfigError
+
+__all__ = ["register", "cmd_stability", "parse_lengths", "DEFAULT_LENGTHS", "DEFAULT_PLOT"]
 
 DEFAULT_LENGTHS = "0.5,1.0,1.5,2.0,2.6"
 DEFAULT_PLOT = "stability_thresholds.png"
@@ -58,31 +58,24 @@ _COLUMNS = [
     ("tau_peel_fixed", "pN·μm", "τ_peel fix"),
     ("tau_peel_free", "pN·μm", "τ_peel free"),
 ]
-# thresholds: a value ≤ 0 or NaN means "no threshold" (reported, not printed as a number)
-_THRESHOLDS = ("p_t", "p_t_S36", "p_t_S36_corrected", "p_z", "p_tip", "tau_t",
-               "tau_t_S42", "tau_peel_fixed", "tau_peel_free")
-
-
-class _LengthsError(ValueError):
-    pass
 
 
 def parse_lengths(text: str) -> list[float]:
-    """'0.5,1.0,2' → [0.5, 1.0, 2.0]; raises ValueError with a one-line message."""
+    """'0.5,1.0,2' → [0.5, 1.0, 2.0] (μm); raises `ConfigError` with a one-line message."""
     items = [t.strip() for t in str(text).split(",")]
     if not items or any(t == "" for t in items):
-        raise _LengthsError(f"--lengths {text!r} is not allowed: give comma-separated "
-                            "lengths in μm, e.g. 0.5,1.0,2.6")
+        raise ConfigError(f"--lengths {text!r} is not allowed: give comma-separated "
+                          "lengths in μm, e.g. 0.5,1.0,2.6")
     out = []
     for t in items:
         try:
             v = float(t)
         except ValueError:
-            raise _LengthsError(f"--lengths: {t!r} is not a number (lengths in μm, "
-                                "e.g. 0.5,1.0,2.6)") from None
+            raise ConfigError(f"--lengths: {t!r} is not a number (lengths in μm, "
+                              "e.g. 0.5,1.0,2.6)") from None
         if not (math.isfinite(v) and v > 0):
-            raise _LengthsError(f"--lengths: {t!r} is not allowed: lengths must be finite "
-                                "and > 0 μm")
+            raise ConfigError(f"--lengths: {t!r} is not allowed: lengths must be finite "
+                              "and > 0 μm")
         out.append(v)
     return out
 
@@ -91,94 +84,6 @@ def _x64():
     import jax
 
     jax.config.update("jax_enable_x64", True)
-
-
-_CHUNK = 8  # lengths per compiled batch: every call reuses one compiled program
-
-
-@functools.lru_cache(maxsize=None)
-def _batched_thresholds():
-    import jax
-
-    from ..models import stability as st
-
-    return jax.jit(jax.vmap(st.thresholds, in_axes=(0, None)))
-
-
-def _compute(lengths, params):
-    """Numerics and closed forms for a list of lengths: dict of numpy arrays.
-
-    The numerics run in vmapped batches of `_CHUNK` lengths (the last padded by
-    repetition), so any number of lengths costs one compilation.
-    """
-    import jax.numpy as jnp
-    import numpy as np
-
-    from ..models import stability as st
-
-    params = params.astype(jnp.float64)  # strong float64 leaves: one compiled program
-    ls = np.asarray(lengths, np.float64)
-    pad = (-len(ls)) % _CHUNK
-    padded = np.concatenate([ls, np.full(pad, ls[-1])])
-    f = _batched_thresholds()
-    parts = [f(jnp.asarray(padded[i:i + _CHUNK]), params)
-             for i in range(0, len(padded), _CHUNK)]
-    out = {k: np.concatenate([np.asarray(p[k]) for p in parts])[: len(ls)] for k in parts[0]}
-    cf = st.closed_forms(jnp.asarray(ls), params)
-    out.update({f"cf_{k}": np.broadcast_to(np.asarray(v), ls.shape) for k, v in cf.items()})
-    out["l"] = ls
-    return out
-
-
-def _threshold_value(key, v):
-    """A threshold as a float, or None when it is ≤ 0 or NaN (no threshold)."""
-    v = float(v)
-    if math.isnan(v) or (key in _THRESHOLDS and v <= 0):
-        return None
-    return v
-
-
-def stability_rows(lengths, params, computed=None) -> list[dict]:
-    """One dict per length with the keys of the module docstring (None: no threshold).
-
-    ``computed``: the output of one batched evaluation whose first entries are
-    ``lengths`` (to reuse a batch that also holds the plot's curve).
-    """
-    c = _compute(lengths, params) if computed is None else computed
-    rows = []
-    for i, l in enumerate(c["l"][: len(lengths)]):
-        notes: list[str] = []
-        raw = {
-            "p_t": c["p_t"][i],
-            "p_t_S36": c["cf_p_t_S36_printed"][i],
-            "p_t_S36_corrected": c["cf_p_t_S36"][i],
-            "p_z": c["p_z"][i],
-            "p_tip": c["p_tip"][i],
-            "tau_t": c["tau_t"][i],
-            "tau_t_S42": c["cf_tau_t_S42"][i],
-            "tau_peel_fixed": c["tau_peel_fixed"][i],
-            "tau_peel_free": c["tau_peel_free"][i],
-        }
-        row = {"l": float(l)}
-        for k, v in raw.items():
-            row[k] = _threshold_value(k, v)
-        none = [f"{k} = {float(v):.6g}" if not math.isnan(float(v)) else f"{k} absent"
-                for k, v in raw.items() if row[k] is None]
-        if not c["b3"][i] > 0:
-            notes.append(f"l = {float(l):g} μm: the flat state is unstable without load "
-                         f"(b3 = {float(c['b3'][i]):.6g} pN·μm < 0); no threshold: "
-                         + ", ".join(none))
-        elif none:
-            notes.append(f"l = {float(l):g} μm: no threshold: " + ", ".join(none))
-        row["b3"] = float(c["b3"][i])
-        row["b3_S40"] = float(c["cf_b3_S40_printed"][i])
-        row["flat_stable"] = bool(c["b3"][i] > 0)
-        row["notes"] = notes
-        # keep the documented key order
-        order = ["l", "p_t", "p_t_S36", "p_t_S36_corrected", "p_z", "p_tip", "b3", "b3_S40",
-                 "tau_t", "tau_t_S42", "tau_peel_fixed", "tau_peel_free", "flat_stable", "notes"]
-        rows.append({k: row[k] for k in order})
-    return rows
 
 
 def _fmt(key, v):
@@ -204,63 +109,18 @@ def _print_table(rows, cfg, params) -> None:
             print(f"  note: {n}")
 
 
-def plot_thresholds(curve: dict, rows: list[dict], path: str) -> None:
-    """Two panels like Fig. 2a,b: pressures vs ℓ and torques vs ℓ (PNG)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    def pos(a):
-        a = np.asarray(a, float)
-        return np.where(a > 0, a, np.nan)
-
-    l = curve["l"]
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4.2))
-    ax1.plot(l, pos(curve["p_t"]), "k-", lw=2, label="p_t (Hessian of E_cp)")
-    ax1.plot(l, pos(curve["cf_p_t_S36"]), "y--", lw=1, label="S36 corrected")
-    ax1.plot(l, pos(curve["cf_p_t_S36_printed"]), "r:", lw=1.5, label="S36 as printed")
-    ax1.plot(l, pos(curve["cf_p_t_S37"]), "c-.", lw=1, label="S37 (corrected b2) tangent")
-    ax1.plot(l, pos(curve["p_tip"]), "b-", lw=1.2, label="p_tip (tip-over, non-linear)")
-    ax1.plot(l, pos(curve["p_z"]), color="0.6", lw=1, label="p_z (vertical mode)")
-    rl = [r["l"] for r in rows]
-    ax1.plot(rl, [np.nan if r["p_t"] is None else r["p_t"] for r in rows], "ko")
-    ax1.set_xlabel("cylinder length ℓ (μm)")
-    ax1.set_ylabel("threshold pressure (pN/μm)")
-    ax1.set_title("compression (piston) instability")
-    ax1.legend(fontsize=7)
-    ax2.plot(l, pos(curve["tau_t"]), "k-", lw=2, label="τ_t = 2 b3 δ0/ℓ (linear)")
-    ax2.plot(l, pos(curve["cf_tau_t_S42"]), "r:", lw=1.5, label="S42 δ0Eℓ²/2")
-    ax2.plot(l, pos(curve["tau_peel_fixed"]), "g-", lw=1.2, label="τ_peel, centre fixed")
-    ax2.plot(l, pos(curve["tau_peel_free"]), "m-", lw=1.2, label="τ_peel, centre free in z")
-    ax2.plot(rl, [np.nan if r["tau_t"] is None else r["tau_t"] for r in rows], "ko")
-    ax2.set_xlabel("cylinder length ℓ (μm)")
-    ax2.set_ylabel("threshold torque (pN·μm)")
-    ax2.set_title("peeling instability")
-    ax2.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-
-
 def cmd_stability(args) -> int:
     """Handler of ``biofilm-jax stability``; returns the exit code."""
-    try:
-        lengths = parse_lengths(args.lengths)
-    except _LengthsError as e:
-        print(f"biofilm-jax: error: {e}", file=sys.stderr)
-        return 2
-    from ..config import ConfigError, load_config
+    lengths = parse_lengths(args.lengths)  # errors: ConfigError, printed by cli.main
+    from ..config import load_config
 
-    try:
-        cfg = load_config(args.config)
-    except ConfigError as e:
-        print(f"biofilm-jax: error: {e}", file=sys.stderr)
-        return 2
+    cfg = load_config(args.config)
     _x64()
     import jax.numpy as jnp
     import numpy as np
+
+    from ..models.stability import stability_rows, threshold_table
+    from ..viz.stability import plot_thresholds
 
     params = cfg.params.astype(jnp.float64)
     plot = None if args.no_plot else (args.plot or (None if args.json else DEFAULT_PLOT))
@@ -268,7 +128,7 @@ def cmd_stability(args) -> int:
     batch = list(lengths)
     if plot is not None:  # one batched (vmapped) evaluation for the rows and the curve
         batch += list(np.linspace(0.3, max(3.0, 1.05 * max(lengths)), 55))
-    allc = _compute(batch, params)
+    allc = threshold_table(batch, params)
     curve = {k: v[n:] for k, v in allc.items()}
     rows = stability_rows(lengths, params, computed=allc)
     if args.json:
