@@ -5,19 +5,22 @@
 * ``analyze RUN.h5 [--json] [--plots DIR] [--no-forces] [--fit-window-h T0,T1]
   [--dr UM] [--t-f-min T] [--seed N]`` — the observables of
   `biofilm_jax.analysis.analyze_run`: a summary on stdout (JSON with ``--json``)
-  and, with ``--plots DIR``, every figure of `biofilm_jax.plot_analysis.FIGURES`
+  and, with ``--plots DIR``, every figure of `biofilm_jax.viz.analysis.FIGURES`
   as a PNG.
 
+Argument parsing and printing only: the run file is checked by
+`biofilm_jax.analysis.open_run` (`RunFileError`), the options here (`ConfigError`).
 Exit codes: 0 ok; 2 for a missing or invalid run file or a bad option value; 1 when
-writing the plots fails.  JAX, scipy and matplotlib are imported only inside the
+writing the plots fails.  The analyses and matplotlib are imported only inside the
 handler, so ``biofilm-jax --help`` stays fast.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import sys
+
+from ..errors import BiofilmError, ConfigError
 
 __all__ = ["register", "cmd_analyze"]
 
@@ -57,44 +60,44 @@ def _print_summary(s: dict) -> None:
         print(f"  warning: {w}")
 
 
+def _fit_window(text):
+    """``--fit-window-h T0,T1`` (h) → (t0, t1) in s, or None; `ConfigError` if malformed."""
+    if not text:
+        return None
+    try:
+        a, b = (float(x) for x in text.split(","))
+    except ValueError:
+        raise ConfigError(f"--fit-window-h must be T0,T1 in hours, got {text!r}") from None
+    if not b > a:
+        raise ConfigError(f"--fit-window-h: T1 must exceed T0, got {text!r}")
+    return (a * 3600.0, b * 3600.0)
+
+
+def _check_args(args):
+    """The checked options: (fit window (s) or None, t_f (s) or None); `ConfigError`."""
+    window = _fit_window(args.fit_window_h)
+    if not args.dr > 0:
+        raise ConfigError(f"--dr must be positive, got {args.dr}")
+    if args.t_f_min is not None and not args.t_f_min > 0:
+        raise ConfigError(f"--t-f-min must be positive, got {args.t_f_min}")
+    return window, None if args.t_f_min is None else 60.0 * args.t_f_min
+
+
 def cmd_analyze(args) -> int:
     """Handler of ``biofilm-jax analyze``; returns the exit code."""
     import warnings
 
-    path = args.run
-    if not os.path.isfile(path):
-        return _error(f"{path}: no such run file", 2)
-    window = None
-    if args.fit_window_h:
-        try:
-            a, b = (float(x) for x in args.fit_window_h.split(","))
-        except ValueError:
-            return _error(f"--fit-window-h must be T0,T1 in hours, got {args.fit_window_h!r}", 2)
-        if not b > a:
-            return _error(f"--fit-window-h: T1 must exceed T0, got {args.fit_window_h!r}", 2)
-        window = (a * 3600.0, b * 3600.0)
-    if not args.dr > 0:
-        return _error(f"--dr must be positive, got {args.dr}", 2)
-    if args.t_f_min is not None and not args.t_f_min > 0:
-        return _error(f"--t-f-min must be positive, got {args.t_f_min}", 2)
-
-    from ..io import RunFile
+    from ..analysis import analyze_run, open_run
 
     try:
-        rf = RunFile(path)
-    except (OSError, ValueError, KeyError) as e:
-        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-        return _error(msg if msg.startswith(path) else f"{path}: not a readable run file ({msg})", 2)
-    if rf.n_frames == 0:
-        return _error(f"{path}: has no frames", 2)
-
-    from ..analysis.observables import analyze_run
-
+        open_run(args.run)
+        window, t_f = _check_args(args)
+    except BiofilmError as e:
+        return _error(str(e), 2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")          # reported in the summary instead
-        res = analyze_run(path, forces=not args.no_forces, fit_window=window, dr=args.dr,
-                          t_f=None if args.t_f_min is None else 60.0 * args.t_f_min,
-                          seed=args.seed, progress=False)
+        res = analyze_run(args.run, forces=not args.no_forces, fit_window=window, dr=args.dr,
+                          t_f=t_f, seed=args.seed, progress=False)
     s = res.summary()
     if args.json:
         print(json.dumps(s))
@@ -102,7 +105,7 @@ def cmd_analyze(args) -> int:
         _print_summary(s)
     if args.plots:
         try:
-            from ..viz.plot_analysis import plot_all
+            from ..viz.analysis import plot_all
 
             written = plot_all(res, args.plots)
         except OSError as e:

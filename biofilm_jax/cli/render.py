@@ -3,8 +3,11 @@
 ``register(subparsers)`` adds
 
 * ``render RUN.h5 [--frame N] [--out FILE.png] [--movie FILE.mp4] [--fps N]
-  [--views top,perspective]`` — a picture of one frame (`biofilm_jax.render.render_run`)
-  and/or a movie of every frame (`biofilm_jax.render.render_movie`).
+  [--views top,perspective]`` — a picture of one frame (`biofilm_jax.viz.render.render_run`)
+  and/or a movie of every frame (`biofilm_jax.viz.render.render_movie`).
+
+Argument parsing and printing only: the run file is checked by
+`biofilm_jax.analysis.open_run` (`RunFileError`), the options here (`ConfigError`).
 
 Exit codes: 0 ok; 2 for a missing or invalid run file, a frame out of range or a bad
 option value; 1 when writing fails (e.g. imageio-ffmpeg missing for ``--movie``).
@@ -16,6 +19,8 @@ from __future__ import annotations
 import os
 import sys
 
+from ..errors import BiofilmError, ConfigError
+
 __all__ = ["register", "cmd_render"]
 
 _PROG = "biofilm-jax render"
@@ -26,40 +31,41 @@ def _error(msg: str, code: int) -> int:
     return code
 
 
-def cmd_render(args) -> int:
-    """Handler of ``biofilm-jax render``; returns the exit code."""
-    from ..io import RunFile
+def _views(text):
+    """``--views top,perspective`` → a tuple of view names, or None; `ConfigError`."""
+    from ..viz.render import VIEWS
 
-    path = args.run
-    if not os.path.isfile(path):
-        return _error(f"{path}: no such run file", 2)
-    try:
-        rf = RunFile(path)
-    except (OSError, ValueError, KeyError) as e:
-        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-        if not msg.startswith(path):
-            msg = f"{path}: not a readable run file ({msg})"
-        return _error(msg, 2)
-    if rf.n_frames == 0:
-        return _error(f"{path}: has no frames", 2)
+    if text is None:
+        return None
+    vs = [v.strip() for v in text.split(",") if v.strip()]
+    if not vs or [v for v in vs if v not in VIEWS]:
+        raise ConfigError(f"--views must be top, perspective or top,perspective; got {text!r}")
+    return tuple(vs)
 
-    views = args.views
-    if views is not None:
-        vs = [v.strip() for v in views.split(",") if v.strip()]
-        bad = [v for v in vs if v not in ("top", "perspective")]
-        if not vs or bad:
-            return _error(f"--views must be top, perspective or top,perspective; got {views!r}", 2)
-        views = tuple(vs)
+
+def _check_args(args, rf):
+    """The checked options against the run file: (views or None, frame index k)."""
+    views = _views(args.views)
     if args.fps <= 0:
-        return _error(f"--fps must be positive, got {args.fps}", 2)
-
+        raise ConfigError(f"--fps must be positive, got {args.fps}")
     k = args.frame
     if not -rf.n_frames <= k < rf.n_frames:
-        return _error(f"frame {k} out of range: {path} has {rf.n_frames} frames "
-                      f"(0..{rf.n_frames - 1}, or negative from the end)", 2)
+        raise ConfigError(f"frame {k} out of range: {args.run} has {rf.n_frames} frames "
+                          f"(0..{rf.n_frames - 1}, or negative from the end)")
+    return views, k
 
+
+def cmd_render(args) -> int:
+    """Handler of ``biofilm-jax render``; returns the exit code."""
+    from ..analysis import open_run
     from ..viz import render
 
+    path = args.run
+    try:
+        rf = open_run(path)
+        views, k = _check_args(args, rf)
+    except BiofilmError as e:
+        return _error(str(e), 2)
     picture = args.out is not None or args.movie is None
     try:
         if picture:

@@ -16,17 +16,26 @@ and radius R (μm) capped by two hemispheres, centre r (μm), unit orientation n
 * ``is_vertical``, ``cell_colors``, ``stadium_outlines``, ``capsule_mesh`` — the
   geometry and colour rules, exposed for tests and for custom figures.
 
-matplotlib is imported only inside the functions, with the Agg backend, so importing
-this module is cheap.
+The vertical rule is the library's one (`biofilm_jax.physics.surface.is_vertical`,
+``VERTICAL_NZ``); R of a run file comes from its stored config
+(`biofilm_jax.analysis.params_from_config`).  Host-side numpy; matplotlib is imported
+only inside the functions, with the Agg backend, so importing this module is cheap.
+Bad arguments raise `ConfigError`, bad run files `RunFileError` (`biofilm_jax.errors`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..analysis import frame_arrays, open_run, params_from_config
+from ..errors import ConfigError
+from ..physics import surface
+from ..physics.surface import VERTICAL_NZ
+
 __all__ = [
     "VERTICAL_NZ",
     "COLORS",
+    "VIEWS",
     "is_vertical",
     "cell_colors",
     "stadium_outlines",
@@ -38,9 +47,6 @@ __all__ = [
     "render_movie",
 ]
 
-#: a cell is vertical when |n_z| exceeds this (the seed's classification)
-VERTICAL_NZ = 0.5
-
 #: colours (hex): horizontal cells, vertical cells, the surface, the scale bar
 COLORS = {
     "horizontal": "#2f6fd8",
@@ -49,8 +55,8 @@ COLORS = {
     "scale_bar": "#ffffff",
 }
 
-_VIEWS = ("top", "perspective")
-_DEFAULT_R = 0.8  # μm, used when a run's config has no R
+#: the views `render_frame` draws
+VIEWS = ("top", "perspective")
 
 
 def _pyplot():
@@ -66,17 +72,19 @@ def _pyplot():
 # classification and geometry
 # --------------------------------------------------------------------------------------
 def is_vertical(n) -> np.ndarray:
-    """Vertical cells: |n_z| > 0.5.
+    """Vertical cells: |n_z| > 0.5 (`biofilm_jax.physics.surface.is_vertical`).
 
     Args:
       n: (M, 3) unit orientations (or a single (3,) orientation).
     Returns:
       (M,) bool, True for vertical cells (drawn red), False for horizontal (blue).
+    Raises:
+      `ConfigError` when n is not (M, 3).
     """
     n = np.atleast_2d(np.asarray(n, dtype=float))
     if n.shape[-1] != 3:
-        raise ValueError(f"orientations must have shape (M, 3), got {n.shape}")
-    return np.abs(n[:, 2]) > VERTICAL_NZ
+        raise ConfigError(f"orientations must have shape (M, 3), got {n.shape}")
+    return np.asarray(surface.is_vertical(n))
 
 
 def cell_colors(n) -> np.ndarray:
@@ -128,7 +136,7 @@ def stadium_outlines(r, n, l, R, n_arc: int = 13) -> np.ndarray:
       (M, 2 n_arc, 2) polygon vertices (x, y), μm, counter-clockwise.
     """
     if n_arc < 3 or n_arc % 2 == 0:
-        raise ValueError(f"n_arc must be odd and >= 3, got {n_arc}")
+        raise ConfigError(f"n_arc must be odd and >= 3, got {n_arc}")
     r = np.asarray(r, dtype=float).reshape(-1, 3)
     l = np.asarray(l, dtype=float).reshape(-1)
     d, nxy = _unit_xy_direction(np.asarray(n, dtype=float).reshape(-1, 3))
@@ -212,11 +220,9 @@ def frame_limits(frame: dict, R: float, margin: float = 0.08):
       ((x0, x1), (y0, y1), (z0, z1)): the square box around the cells' outlines with a
       relative ``margin``; ±5 μm when the frame has no cells.
     """
-    r = np.asarray(frame["r"], dtype=float).reshape(-1, 3)
+    r, n, l = frame_arrays(frame)
     if len(r) == 0:
         return (-5.0, 5.0), (-5.0, 5.0), (0.0, 2.0 * R)
-    n = np.asarray(frame["n"], dtype=float).reshape(-1, 3)
-    l = np.asarray(frame["l"], dtype=float).reshape(-1)
     reach = 0.5 * l[:, None] * np.abs(n) + R                    # (M, 3) half-extents
     lo = (r - reach).min(axis=0)
     hi = (r + reach).max(axis=0)
@@ -310,22 +316,13 @@ def _draw_perspective(ax, r, n, l, R, limits, elev=38.0, azim=-60.0):
     ax.set_axis_off()
 
 
-def _frame_arrays(frame):
-    r = np.asarray(frame["r"], dtype=float).reshape(-1, 3)
-    n = np.asarray(frame["n"], dtype=float).reshape(-1, 3)
-    l = np.asarray(frame["l"], dtype=float).reshape(-1)
-    if not (len(r) == len(n) == len(l)):
-        raise ValueError(f"frame arrays disagree: r {r.shape}, n {n.shape}, l {l.shape}")
-    return r, n, l
-
-
 def _parse_views(views):
     if isinstance(views, str):
         views = [v.strip() for v in views.split(",") if v.strip()]
     views = tuple(views)
-    bad = [v for v in views if v not in _VIEWS]
+    bad = [v for v in views if v not in VIEWS]
     if not views or bad:
-        raise ValueError(f"views must be a non-empty subset of {_VIEWS}, got {views!r}")
+        raise ConfigError(f"views must be a non-empty subset of {VIEWS}, got {views!r}")
     return views
 
 
@@ -364,9 +361,9 @@ def render_frame(frame: dict, R: float, out: str | None = None, *,
     Returns:
       the matplotlib Figure.
     """
-    r, n, l = _frame_arrays(frame)
+    r, n, l = frame_arrays(frame)
     if not np.isfinite(R) or R <= 0:
-        raise ValueError(f"R must be a positive number of μm, got {R!r}")
+        raise ConfigError(f"R must be a positive number of μm, got {R!r}")
     lim = limits if limits is not None else frame_limits(frame, R)
     if title is None:
         t = frame.get("t")
@@ -403,35 +400,30 @@ def render_frame(frame: dict, R: float, out: str | None = None, *,
     return fig
 
 
-def _radius(config: dict) -> float:
-    params = config.get("params", {}) if isinstance(config, dict) else {}
-    R = params.get("R", _DEFAULT_R) if isinstance(params, dict) else _DEFAULT_R
-    try:
-        return float(R)
-    except (TypeError, ValueError):
-        return _DEFAULT_R
+def _run_radius(rf, R) -> float:
+    """R (μm): the argument, or else the run's (its stored config, the seed's if absent)."""
+    return float(params_from_config(rf.config).R) if R is None else float(R)
 
 
 def render_run(path, frame: int = -1, out: str = "frame.png", *,
-               views=("top", "perspective"), dpi: int = 150):
+               views=("top", "perspective"), dpi: int = 150, R: float | None = None):
     """Read frame ``frame`` (negative counts from the end) of a run file, save a PNG.
 
-    R (μm) is read from the run's config (``config["params"]["R"]``, 0.8 μm if absent).
-    Raises IndexError for a frame out of range, ValueError/OSError for a bad file.
-    Returns the output path.
+    R (μm): default the run's, from its stored config (`params_from_config`: the
+    seed's 0.8 μm if the config has none).
+    Raises `RunFileError` for a missing or bad file or one without frames, IndexError
+    for a frame out of range.  Returns the output path.
     """
-    from ..io import RunFile
-
-    rf = RunFile(path)
+    rf = open_run(path)
     fr = rf.frame(int(frame))
     plt = _pyplot()
-    fig = render_frame(fr, _radius(rf.config), out, views=views, dpi=dpi)
+    fig = render_frame(fr, _run_radius(rf, R), out, views=views, dpi=dpi)
     plt.close(fig)
     return out
 
 
 def render_movie(path, out: str = "run.mp4", *, fps: int = 10, views=("top",),
-                 frames=None, dpi: int = 100, progress: bool = True):
+                 frames=None, dpi: int = 100, progress: bool = True, R: float | None = None):
     """One picture per frame of a run file, written to an H.264 mp4.
 
     Axis limits (and the scale bar) are fixed over the whole movie from the extent of
@@ -446,8 +438,12 @@ def render_movie(path, out: str = "run.mp4", *, fps: int = 10, views=("top",),
       frames: frame indices to use (default: all, in order).
       dpi: pixels per inch; each view is 6.4 in square (640 px at 100 dpi).
       progress: show a tqdm progress bar.
+      R: cell radius (μm); default the run's (as in `render_run`).
     Returns:
       the number of frames written.
+    Raises:
+      `ConfigError` for bad arguments, `RunFileError` for a bad run file, IndexError
+      for a frame out of range, RuntimeError without imageio-ffmpeg.
     """
     try:
         import imageio_ffmpeg
@@ -456,16 +452,14 @@ def render_movie(path, out: str = "run.mp4", *, fps: int = 10, views=("top",),
                            "imageio-ffmpeg") from e
     from tqdm.auto import tqdm
 
-    from ..io import RunFile
-
     if not fps or fps <= 0:
-        raise ValueError(f"fps must be positive, got {fps!r}")
+        raise ConfigError(f"fps must be positive, got {fps!r}")
     views = _parse_views(views)
-    rf = RunFile(path)
-    R = _radius(rf.config)
+    rf = open_run(path)
+    R = _run_radius(rf, R)
     idx = list(range(rf.n_frames)) if frames is None else [int(k) for k in frames]
     if not idx:
-        raise ValueError(f"{path}: no frames to render")
+        raise ConfigError(f"{path}: no frames to render")
     for k in idx:
         if not -rf.n_frames <= k < rf.n_frames:
             raise IndexError(f"frame {k} out of range: {path} has {rf.n_frames} frames")

@@ -1,53 +1,18 @@
-"""Tests of the analyses of a run (biofilm_jax.analysis.observables, analysis_cli, plot_analysis)
-on synthetic frames with known answers."""
+"""Tests of the analyses of a run (biofilm_jax.analysis) on synthetic frames with known
+answers (biofilm_jax.analysis.synthetic); the command line is tested in tests/cli/test_analyze.py."""
 
-import json
 import math
-import os
 import warnings
 
 import numpy as np
 import pytest
 
-from biofilm_jax.cli import main as cli_main  # noqa: E402
-from biofilm_jax.analysis import observables as A
-from biofilm_jax.io import RunWriter
+from biofilm_jax import analysis as A
+from biofilm_jax.analysis import synthetic as S
 from biofilm_jax.params import default_params
 
 R = 0.8
 H = 3600.0
-
-
-def _cells(r, n, l, ids=None):
-    r, n, l = np.asarray(r, float).reshape(-1, 3), np.asarray(n, float).reshape(-1, 3), np.asarray(l, float)
-    m = len(l)
-    return {"r": r, "n": n / np.linalg.norm(n, axis=1, keepdims=True), "l": l,
-            "alpha": np.full(m, 1e-4), "id": np.arange(m) if ids is None else np.asarray(ids),
-            "parent": -np.ones(m, int), "t_birth": np.zeros(m)}
-
-
-def _write_run(path, frames, times, config=None, n_div=None):
-    cfg = config if config is not None else {"mode": "quasi3d", "params": {"R": R},
-                                             "init": {"n_cells": 1}}
-    w = RunWriter(str(path), cfg, mode="w")
-    for k, (t, cells) in enumerate(zip(times, frames)):
-        w.write_frame(float(t), cells, 0, k if n_div is None else n_div[k])
-    w.close()
-    return str(path)
-
-
-
-
-def _ring(centre, radius, count, z=None, vertical=True, l=1.0):
-    ang = 2 * np.pi * np.arange(count) / count
-    xy = np.asarray(centre) + radius * np.stack([np.cos(ang), np.sin(ang)], 1)
-    if vertical:
-        zz = R - 0.05 + 0.5 * l if z is None else z
-        n = np.tile([0.0, 0.0, 1.0], (count, 1))
-    else:
-        zz = R - 0.05 if z is None else z
-        n = np.stack([-np.sin(ang), np.cos(ang), 0 * ang], 1)     # tangential
-    return np.column_stack([xy, np.full(count, zz)]), n, np.full(count, l)
 
 
 # -- classification, counts ---------------------------------------------------------------
@@ -55,7 +20,7 @@ def test_surface_vertical_and_counts():
     r = [[0, 0, R - 0.03], [3, 0, R + 0.4], [6, 0, 0.5 * 2.0 + R - 0.05], [9, 0, 3.0]]
     n = [[1, 0, 0], [1, 0, 0], [0, 0, -1], [0, 0, 1]]      # n_z = −1 is vertical too
     l = [2.0, 2.0, 2.0, 2.0]
-    c = _cells(r, n, l)
+    c = S.cells(r, n, l)
     assert A.surface_cells(c["r"], c["n"], c["l"], R).tolist() == [True, False, True, False]
     assert A.vertical_cells(c["n"]).tolist() == [False, False, True, True]
     fc = A.frame_counts(c, R)
@@ -81,7 +46,7 @@ def test_pnz_histogram_known():
 # -- radial densities, edge, core ----------------------------------------------------------
 def test_ring_of_vertical_cells_gives_rho_v():
     centre = np.array([5.0, -3.0])
-    rv, nv, lv = _ring(centre, 9.0, 60)
+    rv, nv, lv = S.ring(centre, 9.0, 60)
     r = np.vstack([rv, [[*centre, R - 0.05]]])
     n = np.vstack([nv, [[1.0, 0, 0]]])
     l = np.r_[lv, 1.0]
@@ -114,28 +79,16 @@ def test_core_radius_interpolates_the_crossing():
     assert A.onset_time([0, 10], [0, 0.01]) is None
 
 
-def _expanding_frames(v_um_per_h, times, r0=3.0):
-    """A disc of cells whose edge R_B is r0 + v t exactly: vertical cells on the rim
-    (footprint radius R, so centres at R_B − R) and a sparse horizontal interior."""
-    frames = []
-    for t in times:
-        rb = r0 + v_um_per_h * t / H
-        rv, nv, lv = _ring((0.0, 0.0), rb - R, 40)
-        ri, ni, li = _ring((0.0, 0.0), 0.5 * (rb - R), 12, vertical=False)
-        frames.append(_cells(np.vstack([rv, ri]), np.vstack([nv, ni]), np.r_[lv, li]))
-    return frames
-
-
 def test_expanding_colony_gives_set_speed(tmp_path):
     times = np.arange(0, 6 * H + 1, 600.0)
-    frames = _expanding_frames(2.5, times)
+    frames = S.expanding_frames(2.5, times)
     radius = [A.edge_radius(f["r"], f["n"], f["l"], R) for f in frames]
     assert np.allclose(radius, 3.0 + 2.5 * times / H, rtol=1e-12)
     s = A.expansion_speed(times, radius)
     assert math.isclose(s["speed_um_per_h"], 2.5, rel_tol=1e-9)
     assert s["window_h"] == [3.0, 6.0] and s["n_frames"] == 19
     # through the whole pipeline and the CLI (no forces: quick), with a fit window
-    path = _write_run(tmp_path / "expand.h5", frames, times)
+    path = S.write_run(tmp_path / "expand.h5", frames, times)
     a = A.analyze_run(path, forces=False, fit_window=(H, 4 * H))
     assert math.isclose(a.speed["speed_um_per_h"], 2.5, rel_tol=1e-9)
     assert a.speed["window_h"] == [1.0, 4.0]
@@ -149,7 +102,7 @@ def test_contact_force_is_hertz_and_newton3():
     delta, l = 0.1, 2.0
     r = np.array([[0.0, 0.0, R], [0.0, 2 * R - delta, R]])     # parallel, side by side
     n = np.array([[1.0, 0, 0], [1.0, 0, 0]])
-    f = A.cell_contact_forces(_cells(r, n, [l, l]), p)
+    f = A.cell_contact_forces(S.cells(r, n, [l, l]), p)
     F = 2.5 * float(p.E0) * math.sqrt(R) * delta**1.5        # −dE/dδ of S6
     assert f["pairs"].tolist() == [[0], [1]]
     assert np.allclose(f["f_pair"][0], [0.0, -F, 0.0], rtol=1e-6, atol=1e-9)
@@ -169,7 +122,7 @@ def test_kdtree_pairs_find_every_contact(rng):
     n = np.column_stack([np.cos(ang), np.sin(ang), rng.uniform(-0.3, 0.3, M)])
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     l = rng.uniform(1.0, 3.6, M)
-    c = _cells(r, n, l)
+    c = S.cells(r, n, l)
     fk = A.cell_contact_forces(c, p)
     fa = A.cell_contact_forces(c, p, pairs=np.asarray(all_pairs(M)))
     assert fk["pairs"].shape[1] > 50
@@ -180,29 +133,9 @@ def test_kdtree_pairs_find_every_contact(rng):
 
 
 # -- reorientation events --------------------------------------------------------------
-def _planted_event_frames(dt=30.0):
-    """Cell A (id 10) squeezed end-on by cell B (id 11): overlap δ(k) peaks at frame 4,
-    A's |n_z| first exceeds 0.25 at frame 7.  C (id 12) is vertical from birth (frame 2),
-    D (id 13) stays flat: neither reorients."""
-    l = 2.0
-    deltas = [0.0, 0.02, 0.05, 0.08, 0.12, 0.09, 0.05, 0.03, 0.02, 0.0]
-    nzA = [0, 0, 0, 0, 0, 0.1, 0.2, 0.3, 0.8, 0.95]
-    frames = []
-    for k, (d, nz) in enumerate(zip(deltas, nzA)):
-        xB = l + 2 * R - d if d > 0 else l + 2 * R + 0.5
-        r = [[0.0, 0.0, R - 0.03], [xB, 0.0, R - 0.03], [30.0, 0, 1.75], [-30.0, 0, R - 0.03]]
-        nA = [math.sqrt(1 - nz**2), 0.0, nz]
-        n = [nA, [1.0, 0, 0], [0, 0, 1.0], [0, 1.0, 0]]
-        ids = [10, 11, 12, 13]
-        if k < 2:                                   # C not born yet
-            r, n, ids = r[:2] + r[3:], n[:2] + n[3:], [10, 11, 13]
-        frames.append(dict(_cells(r, n, [l] * len(ids), ids), t=dt * k))
-    return frames, dt * np.arange(len(frames)), deltas, l
-
-
 def test_planted_force_peak_gives_t_r(tmp_path):
     p = default_params("quasi3d")
-    frames, times, deltas, l = _planted_event_frames()
+    frames, times, deltas, l = S.planted_event_frames()
     tab = A.track_table(frames, p)
     ev = A.reorientation_events(tab)
     assert ev["id"].tolist() == [10]
@@ -212,7 +145,7 @@ def test_planted_force_peak_gives_t_r(tmp_path):
     assert math.isclose(ev["p_r"][0], F / (2 * l + 2 * np.pi * R), rel_tol=1e-6)
     assert np.allclose(ev["r"][0], [0, 0, R - 0.03]) and ev["l"][0] == l
     # through the run file and analyze_run: 30-s frames, no warning
-    path = _write_run(tmp_path / "event.h5", frames, times)
+    path = S.write_run(tmp_path / "event.h5", frames, times)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         a = A.analyze_run(path)
@@ -221,42 +154,10 @@ def test_planted_force_peak_gives_t_r(tmp_path):
     assert s["n_reorientation_events"] == 1 and s["mean_avalanche_size"] == 1.0
 
 
-def test_coarse_frames_warn(tmp_path):
+def test_coarse_frames_warn():
     assert A.check_frame_interval([0, 30, 60], warn=False) is None
     with pytest.warns(A.FrameIntervalWarning, match="300 s"):
         A.check_frame_interval([0, 300, 600])
-    frames, _, _, _ = _planted_event_frames()
-    path = _write_run(tmp_path / "coarse.h5", frames, 300.0 * np.arange(len(frames)))
-    assert cli_main([ "analyze", path, "--json"]) == 0
-
-
-def test_cli_json_keys_and_plots(tmp_path, capsys):
-    frames, times, _, _ = _planted_event_frames(dt=300.0)
-    path = _write_run(tmp_path / "run.h5", frames, times, n_div=[0] * 2 + [1] * 8)
-    out = tmp_path / "plots"
-    assert cli_main(["analyze", path, "--json", "--plots", str(out)]) == 0
-    cap = capsys.readouterr()
-    s = json.loads(cap.out)
-    for key in ("t", "n_alive", "n_removed", "n_born", "n_surface", "vertical_fraction",
-                "t_onset", "radius", "expansion_speed", "pnz_hist", "mean_avalanche_size"):
-        assert key in s, key
-    assert s["t"] == times.tolist() and s["n_alive"][:3] == [3, 3, 4]
-    assert s["n_born"] == [1, 1] + [3] * 8
-    assert len(s["pnz_hist"]["counts"]) == 20 and sum(s["pnz_hist"]["counts"]) == 4
-    assert s["t_onset"] == 600.0                               # C (vertical) appears at frame 2
-    assert set(s["expansion_speed"]) >= {"speed_um_per_h", "window_h", "window_s"}
-    assert not s["frame_interval_ok"] and "300 s" in s["warnings"][0] and "warning" in cap.err
-    from biofilm_jax.viz.plot_analysis import FIGURES
-
-    assert sorted(os.listdir(out)) == sorted(FIGURES)
-    assert all(os.path.getsize(out / f) > 5000 for f in FIGURES)
-    # text summary; errors
-    assert cli_main(["analyze", path, "--no-forces"]) == 0
-    assert "expansion speed" in capsys.readouterr().out
-    assert cli_main(["analyze", str(tmp_path / "missing.h5")]) == 2
-    assert cli_main(["analyze", path, "--fit-window-h", "3,1"]) == 2
-    (tmp_path / "bad.h5").write_text("not hdf5")
-    assert cli_main(["analyze", str(tmp_path / "bad.h5")]) == 2
 
 
 # -- avalanches ------------------------------------------------------------------------

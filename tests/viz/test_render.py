@@ -1,5 +1,5 @@
-"""Tests of the pictures and movies of a run (biofilm_jax.viz.render, biofilm_jax.cli.render)."""
-
+"""Tests of the pictures and movies of a run (biofilm_jax.viz.render) on synthetic frames
+(biofilm_jax.analysis.synthetic); the command line is tested in tests/cli/test_render.py."""
 
 import numpy as np
 import pytest
@@ -9,36 +9,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.colors import to_rgba  # noqa: E402
 
-from biofilm_jax.cli import main as cli_main  # noqa: E402
+from biofilm_jax.analysis import synthetic as S  # noqa: E402
 from biofilm_jax.viz import render  # noqa: E402
-from biofilm_jax.io import RunWriter  # noqa: E402
 
 R = 0.8
-
-
-def _cells(r, n, l):
-    r, n, l = np.asarray(r, float), np.asarray(n, float), np.asarray(l, float)
-    m = len(l)
-    return {"r": r, "n": n / np.linalg.norm(n, axis=1, keepdims=True), "l": l,
-            "alpha": np.full(m, 1e-4), "id": np.arange(m), "parent": -np.ones(m, int),
-            "t_birth": np.zeros(m)}
-
-
-def _two_cells(shift=0.0):
-    """A horizontal cell (along x) at the origin and a vertical cell at x = 4 μm."""
-    return _cells([[shift, 0.0, R - 0.1], [4.0 + shift, 0.0, R - 0.1 + 1.0]],
-                  [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], [2.0, 2.0])
-
-
-def _write_run(path, frames, config=None):
-    cfg = config if config is not None else {"mode": "quasi3d", "params": {"R": R}}
-    w = RunWriter(str(path), cfg, mode="w")
-    for k, cells in enumerate(frames):
-        w.write_frame(600.0 * k, cells, 0, k)
-    w.close()
-    return str(path)
-
-
 
 
 # -- colour rule -------------------------------------------------------------------------
@@ -110,7 +84,7 @@ def test_stadium_outline_rejects_even_arc():
 # -- the figure --------------------------------------------------------------------------
 def test_top_view_draws_outlines_colors_and_height_order():
     # three cells: the highest (vertical) given first, the lowest last
-    cells = _cells([[0.0, 0.0, 2.5], [0.5, 0.0, 0.7], [1.0, 0.5, 0.71]],
+    cells = S.cells([[0.0, 0.0, 2.5], [0.5, 0.0, 0.7], [1.0, 0.5, 0.71]],
                    [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], [3.0, 2.0, 1.0])
     fig = render.render_frame({**cells, "t": 7200.0}, R, views=("top",))
     try:
@@ -138,7 +112,7 @@ def test_scale_bar_and_limits():
     assert render.scale_bar_length(100.0) == 20.0
     assert render.scale_bar_length(16.0) == 3.0
     assert render.scale_bar_length(2.0) == 1.0
-    cells = _two_cells()
+    cells = S.two_cells()
     (x0, x1), (y0, y1), (z0, z1) = render.frame_limits(cells, R)
     polys = render.stadium_outlines(cells["r"], cells["n"], cells["l"], R)
     assert x0 < polys[..., 0].min() and x1 > polys[..., 0].max()
@@ -153,7 +127,7 @@ def _pixels_near(img, color, tol=0.06):
 
 
 def test_render_run_writes_png_with_the_colors(tmp_path):
-    path = _write_run(tmp_path / "two.h5", [_two_cells()])
+    path = S.write_run(tmp_path / "two.h5", [S.two_cells()])
     out = tmp_path / "two.png"
     assert render.render_run(path, -1, str(out), views=("top",)) == str(out)
     data = out.read_bytes()
@@ -163,8 +137,8 @@ def test_render_run_writes_png_with_the_colors(tmp_path):
     assert _pixels_near(img, render.COLORS["horizontal"]) > 100
     assert _pixels_near(img, render.COLORS["surface"]) > 1000
     # a frame of horizontal cells only has no red pixels
-    only_h = _cells([[0, 0, 0.7], [0, 3, 0.7]], [[1, 0, 0], [0, 1, 0]], [2.0, 2.0])
-    path2 = _write_run(tmp_path / "h.h5", [only_h])
+    only_h = S.cells([[0, 0, 0.7], [0, 3, 0.7]], [[1, 0, 0], [0, 1, 0]], [2.0, 2.0])
+    path2 = S.write_run(tmp_path / "h.h5", [only_h])
     out2 = tmp_path / "h.png"
     render.render_run(path2, 0, str(out2))
     img2 = plt.imread(str(out2))
@@ -173,7 +147,7 @@ def test_render_run_writes_png_with_the_colors(tmp_path):
 
 
 def test_perspective_view_builds_meshes(tmp_path):
-    fig = render.render_frame(_two_cells(), R, str(tmp_path / "p.png"), views=("perspective",))
+    fig = render.render_frame(S.two_cells(), R, str(tmp_path / "p.png"), views=("perspective",))
     try:
         ax = fig.axes[0]
         assert ax.name == "3d"
@@ -193,16 +167,16 @@ def test_perspective_view_builds_meshes(tmp_path):
 
 def test_render_frame_rejects_bad_input():
     with pytest.raises(ValueError):
-        render.render_frame(_two_cells(), R, views=("side",))
+        render.render_frame(S.two_cells(), R, views=("side",))
     with pytest.raises(ValueError):
-        render.render_frame(_two_cells(), -1.0)
+        render.render_frame(S.two_cells(), -1.0)
 
 
 # -- movie -------------------------------------------------------------------------------
 def test_movie_is_written(tmp_path):
     imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
-    frames = [_two_cells(shift=0.5 * k) for k in range(3)]
-    path = _write_run(tmp_path / "m.h5", frames)
+    frames = [S.two_cells(shift=0.5 * k) for k in range(3)]
+    path = S.write_run(tmp_path / "m.h5", frames)
     out = tmp_path / "m.mp4"
     assert render.render_movie(path, str(out), fps=5, dpi=50, progress=False) == 3
     assert out.stat().st_size > 1000
@@ -215,39 +189,6 @@ def test_movie_is_written(tmp_path):
 
 def test_movie_frame_out_of_range(tmp_path):
     pytest.importorskip("imageio_ffmpeg")
-    path = _write_run(tmp_path / "m.h5", [_two_cells()])
+    path = S.write_run(tmp_path / "m.h5", [S.two_cells()])
     with pytest.raises(IndexError):
         render.render_movie(path, str(tmp_path / "m.mp4"), frames=[0, 5], progress=False)
-
-
-# -- command line --------------------------------------------------------------------------
-def test_cli_writes_default_png(tmp_path, capsys):
-    path = _write_run(tmp_path / "run.h5", [_two_cells(), _two_cells(1.0)])
-    assert cli_main(["render", path, "--views", "top"]) == 0
-    assert (tmp_path / "run_frame1.png").stat().st_size > 1000
-    assert cli_main(["render", path, "--frame", "0", "--out", str(tmp_path / "a.png")]) == 0
-    assert (tmp_path / "a.png").stat().st_size > 1000
-
-
-def test_cli_missing_file(tmp_path, capsys):
-    assert cli_main(["render", str(tmp_path / "nope.h5")]) == 2
-    err = capsys.readouterr().err
-    assert len(err.strip().splitlines()) == 1 and "nope.h5" in err
-
-
-def test_cli_frame_out_of_range(tmp_path, capsys):
-    path = _write_run(tmp_path / "run.h5", [_two_cells(), _two_cells(1.0)])
-    assert cli_main(["render", path, "--frame", "7"]) == 2
-    err = capsys.readouterr().err
-    assert len(err.strip().splitlines()) == 1 and "out of range" in err
-    assert not list(tmp_path.glob("*.png"))
-
-
-def test_cli_invalid_file_and_views(tmp_path, capsys):
-    bad = tmp_path / "bad.h5"
-    bad.write_text("not hdf5")
-    assert cli_main(["render", str(bad)]) == 2
-    assert len(capsys.readouterr().err.strip().splitlines()) == 1
-    path = _write_run(tmp_path / "run.h5", [_two_cells()])
-    assert cli_main(["render", path, "--views", "side"]) == 2
-    assert len(capsys.readouterr().err.strip().splitlines()) == 1

@@ -29,6 +29,16 @@ import os
 
 import numpy as np
 
+from ..analysis import (
+    N_NULL_COPIES,
+    ONSET_FRACTION,
+    REORIENT_NZ,
+    VERTICAL_NZ,
+    force_chains,
+    pressure_radius_distribution,
+)
+from .render import COLORS
+
 __all__ = [
     "plot_counts",
     "plot_pnz",
@@ -46,7 +56,8 @@ __all__ = [
 ]
 
 _H = 3600.0
-_BLUE, _RED = "#2f6fd8", "#d8312f"
+_BLUE, _RED = COLORS["horizontal"], COLORS["vertical"]
+_ONSET = f"{100 * ONSET_FRACTION:g} %"          # "5 %"
 
 
 def _plt():
@@ -94,11 +105,11 @@ def plot_counts(a):
     ax2.set_ylim(0, 1)
     ax2.set_ylabel("vertical fraction of surface cells", color=_RED)
     if a.t_onset is not None:
-        ax.axvline(a.t_onset / _H, color="#e377c2", ls="--", lw=1, label="onset (5 % vertical)")
+        ax.axvline(a.t_onset / _H, color="#e377c2", ls="--", lw=1, label=f"onset ({_ONSET} vertical)")
     ax.legend(loc="upper left", fontsize=8)
     return _caption(fig, "Cells alive, surface-adhered (r_z − ℓ|n_z|/2 < R) and removed vs time; red: "
-                         "fraction of surface cells with |n_z| > 0.5. Pink dashed: onset, the first frame "
-                         f"with ≥ 5 % vertical (t_onset = {_fmt_h(a.t_onset)}).")
+                         f"fraction of surface cells with |n_z| > {VERTICAL_NZ:g}. Pink dashed: onset, the "
+                         f"first frame with ≥ {_ONSET} vertical (t_onset = {_fmt_h(a.t_onset)}).")
 
 
 def _fmt_h(t):
@@ -110,7 +121,7 @@ def plot_pnz(a):
     density, counts, edges = a.pnz
     fig, (ax,) = _fig()
     mid = 0.5 * (edges[1:] + edges[:-1])
-    ax.bar(mid, density, width=np.diff(edges), color=np.where(mid > 0.5, _RED, _BLUE),
+    ax.bar(mid, density, width=np.diff(edges), color=np.where(mid > VERTICAL_NZ, _RED, _BLUE),
            edgecolor="k", lw=0.4)
     ax.set_xlim(0, 1)
     ax.set_xlabel("|n_z|")
@@ -118,7 +129,7 @@ def plot_pnz(a):
     ax.set_yscale("log" if counts.sum() and (density > 0).sum() > 1 else "linear")
     return _caption(fig, f"Distribution of verticality |n_z| of surface-adhered cells at t = "
                          f"{a.t[-1] / _H:.2f} h ({int(counts.sum())} cells, 20 bins), cf. Supplementary "
-                         "Fig. 2e–h. Blue: horizontal (|n_z| ≤ 0.5), red: vertical.")
+                         f"Fig. 2e–h. Blue: horizontal (|n_z| ≤ {VERTICAL_NZ:g}), red: vertical.")
 
 
 def plot_radial_densities(a):
@@ -157,8 +168,8 @@ def plot_kymograph(a):
     ax.set_xlabel("t (h)")
     ax.set_ylabel("r (μm)")
     ax.legend(fontsize=7, loc="upper left")
-    return _caption(fig, "Fraction of vertical (|n_z| > 0.5) surface cells vs radius and time, averaged "
-                         "over the angle (grey: no cells), cf. Supplementary Fig. 16b. Black dashed: "
+    return _caption(fig, f"Fraction of vertical (|n_z| > {VERTICAL_NZ:g}) surface cells vs radius and time, "
+                         "averaged over the angle (grey: no cells), cf. Supplementary Fig. 16b. Black dashed: "
                          "edge R_B(t); white dotted: radius of the vertical core (fraction ≥ 0.5); pink: "
                          "onset of verticalization.")
 
@@ -186,8 +197,6 @@ def plot_radius(a):
 
 def plot_pressure_radius(a):
     """Joint distribution of surface pressure and radius, final frame (Supp. Fig. 10a)."""
-    from ..analysis.observables import pressure_radius_distribution
-
     fig, (ax,) = _fig(w=6.2)
     f = a.final_forces
     if f is None or not len(f["pressure"]):
@@ -220,13 +229,11 @@ def plot_force_chains(a):
     f = a.final_forces
     fmax = 0.0
     if f is not None and len(f["f_pair_inplane"]):
-        r = np.asarray(a.final_frame["r"], float)
-        p = f["pairs"]
-        seg = np.stack([r[p[0], :2], r[p[1], :2]], axis=1)
-        F = f["f_pair_inplane"]
+        chains = force_chains(a.final_frame, None, forces=f)
+        F = chains["force"]
         fmax = float(F.max())
-        lc = LineCollection(seg, linewidths=0.2 + 3.0 * F / max(fmax, 1e-12), colors="#ffd92f",
-                            zorder=6)
+        lc = LineCollection(chains["segments"], linewidths=0.2 + 3.0 * F / max(fmax, 1e-12),
+                            colors="#ffd92f", zorder=6)
         ax.add_collection(lc)
     fig.text(0.01, 0.005, "Surface layer (blue: horizontal, red: vertical) with the cell–cell contact "
                           "forces as yellow lines between the centres of contacting cells, width ∝ "
@@ -251,7 +258,8 @@ def plot_reorientation(a, n_cells: int = 4):
     fig, axes = _fig(ncols=max(1, len(sel)), w=3.2, h=3.4)
     if not len(sel):
         _no_data(axes[0], "no reorientation events")
-        return _caption(fig, "No reorientation events (no cell crossed |n_z| = 0.25 after a frame below).")
+        return _caption(fig, f"No reorientation events (no cell crossed |n_z| = {REORIENT_NZ:g} after a "
+                             "frame below).")
     tab, ev = a.table, a.events
     for ax, e in zip(axes, sel):
         m = tab["id"] == ev["id"][e]
@@ -263,14 +271,14 @@ def plot_reorientation(a, n_cells: int = 4):
         ax.axvline(0, color="r", ls="--", lw=1)
         ax2 = ax.twinx()
         ax2.plot(tt, tab["nz"][m][o], "-", color="#9467bd")
-        ax2.axhline(0.25, color="#9467bd", ls=":", lw=0.8)
+        ax2.axhline(REORIENT_NZ, color="#9467bd", ls=":", lw=0.8)
         ax2.set_ylim(0, 1)
         ax2.set_ylabel("|n_z|", color="#9467bd")
         ax.set_title(f"cell {int(ev['id'][e])}", fontsize=8)
     fig.tight_layout()
     return _caption(fig, "Total in-plane contact force Σ_j|F_ij,xy| (green) and verticality |n_z| "
                          "(purple) of example cells vs time since t_r, the peak force before |n_z| first "
-                         f"exceeds 0.25 (red dashed), cf. Supplementary Fig. 5. Frame interval "
+                         f"exceeds {REORIENT_NZ:g} (red dashed), cf. Supplementary Fig. 5. Frame interval "
                          f"{a.frame_interval:g} s.")
 
 
@@ -318,7 +326,8 @@ def plot_joint_distribution(a):
     fig.colorbar(m, ax=list(axes), label="P(Δr, Δt)/Δr (1/(μm²·s))")
     return _caption(fig, f"Joint radial distribution P(Δr, Δt)/Δr of the in-plane distances and time "
                          f"differences of pairs of reorientation events ({av['n_events']} events), and of "
-                         f"the null model ({10} randomly rotated copies), cf. Supplementary Fig. 8. Cyan: "
+                         f"the null model ({N_NULL_COPIES} randomly rotated copies), cf. Supplementary Fig. 8. "
+                         f"Cyan: "
                          f"ℓ_f = {av['l_f']:.2f} μm and t_f = {av['t_f'] / 60:.1f} min"
                          f"{'' if av['t_f_measured'] else ' (not measured: no excess)'}.")
 
