@@ -1,6 +1,7 @@
 """Tests of the analyses of a run (biofilm_jax.analysis) on synthetic frames with known
 answers (biofilm_jax.analysis.synthetic); the command line is tested in tests/cli/test_analyze.py."""
 
+import json
 import math
 import warnings
 
@@ -219,3 +220,46 @@ def test_clustered_pattern_exceeds_null_and_t_f_is_measured(rng):
     # Δt within a burst is triangular on [0, 120 s]: 1 − 1/e of it lies below 47 s
     assert a["t_f_measured"] and 25.0 < a["t_f"] < 80.0
     assert a["mean_size"] > 2.0 and a["null_mean_size"] < 1.5
+
+
+# -- one source for each rule; run files and their config ----------------------------------
+def test_surface_and_vertical_rules_are_the_physics_ones(rng):
+    from biofilm_jax.physics import surface
+
+    M = 200
+    r = np.column_stack([rng.uniform(-5, 5, (M, 2)), rng.uniform(0.0, 3.0, M)])
+    n = rng.normal(size=(M, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    l = rng.uniform(1.0, 3.6, M)
+    s = A.surface_cells(r, n, l, R)
+    assert 0 < s.sum() < M
+    assert np.array_equal(s, surface.touches_surface(r, n, l, R))
+    assert np.array_equal(A.vertical_cells(n), surface.is_vertical(n))
+    assert A.VERTICAL_NZ is surface.VERTICAL_NZ
+
+
+def test_params_from_config_full_and_partial():
+    from biofilm_jax.config import config_to_dict, parse_config
+
+    cfg = parse_config({"model": {"mode": "full3d"}, "params": {"R_um": 0.7, "l0_um": 1.2}})
+    p = A.params_from_config(json.loads(json.dumps(config_to_dict(cfg))))   # as stored
+    assert p.to_dict() == cfg.params.to_dict()
+    q = A.params_from_config({"mode": "quasi3d", "params": {"R": 0.9}})
+    d = default_params("quasi3d").to_dict()
+    assert q.R == 0.9 and q.l0 == d["l0"] and q.eta0 == d["eta0"]
+    assert A.params_from_config({}).to_dict() == pytest.approx(d)
+
+
+def test_open_run_errors_are_typed(tmp_path):
+    from biofilm_jax.errors import RunFileError
+
+    with pytest.raises(RunFileError, match="no such run file"):
+        A.open_run(str(tmp_path / "missing.h5"))
+    (tmp_path / "bad.h5").write_text("not hdf5")
+    with pytest.raises(RunFileError, match="not a readable run file"):
+        A.open_run(str(tmp_path / "bad.h5"))
+    empty = S.write_run(tmp_path / "empty.h5", [])
+    with pytest.raises(RunFileError, match="has no frames"):
+        A.analyze_run(empty)
+    path = S.write_run(tmp_path / "one.h5", [S.two_cells()])
+    assert A.open_run(path).n_frames == 1

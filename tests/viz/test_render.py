@@ -10,6 +10,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.colors import to_rgba  # noqa: E402
 
 from biofilm_jax.analysis import synthetic as S  # noqa: E402
+from biofilm_jax.physics import surface  # noqa: E402
+from biofilm_jax.errors import ConfigError, RunFileError  # noqa: E402
 from biofilm_jax.viz import render  # noqa: E402
 
 R = 0.8
@@ -23,6 +25,8 @@ def test_vertical_classification_and_colors():
                   [np.sqrt(1 - 0.51**2), 0.0, 0.51],   # just above: vertical
                   [0.3, 0.0, -np.sqrt(1 - 0.09)]])     # pointing down, |n_z| > 0.5: vertical
     assert render.is_vertical(n).tolist() == [True, False, False, True, True]
+    assert np.array_equal(render.is_vertical(n), surface.is_vertical(n))     # the one rule
+    assert render.VERTICAL_NZ is surface.VERTICAL_NZ
     c = render.cell_colors(n)
     red, blue = to_rgba(render.COLORS["vertical"]), to_rgba(render.COLORS["horizontal"])
     assert red != blue
@@ -170,6 +174,16 @@ def test_render_frame_rejects_bad_input():
         render.render_frame(S.two_cells(), R, views=("side",))
     with pytest.raises(ValueError):
         render.render_frame(S.two_cells(), -1.0)
+    with pytest.raises(ConfigError):                  # typed (a ValueError too)
+        render.render_frame(S.two_cells(), R, views=("side",))
+
+
+def test_render_run_bad_files_are_typed(tmp_path):
+    with pytest.raises(RunFileError, match="no such run file"):
+        render.render_run(str(tmp_path / "nope.h5"), 0, str(tmp_path / "x.png"))
+    with pytest.raises(RunFileError, match="has no frames"):
+        render.render_run(S.write_run(tmp_path / "empty.h5", []), 0, str(tmp_path / "x.png"))
+    assert not list(tmp_path.glob("*.png"))
 
 
 # -- movie -------------------------------------------------------------------------------
