@@ -23,7 +23,7 @@ import jax.numpy as jnp
 
 from .safe import safe_div
 
-__all__ = ["closest_parameters", "segment_distance_vector", "parallel_tolerance"]
+__all__ = ["closest_parameters", "closest_separation", "segment_distance_vector", "parallel_tolerance"]
 
 
 def parallel_tolerance(dtype) -> float:
@@ -78,6 +78,37 @@ def closest_parameters(r_i, n_i, l_i, r_j, n_j, l_j):
     return jax.lax.stop_gradient(sigma), jax.lax.stop_gradient(tau)
 
 
+def closest_separation(r_i, n_i, l_i, r_j, n_j, l_j, closest=None):
+    """Separation of the closest points of two segments, with their arc positions.
+
+    The one implementation of the closest-point separation (the distance of
+    S6 is its norm): Δ = (r_i + s_i n_i) − (r_j + s_j n_j), with s_i = σ* ℓ_i/2,
+    s_j = τ* ℓ_j/2 the arc positions (μm from the centre) of the closest points.
+    Batched over any leading axes; the closest-point parameters carry no
+    gradient (envelope theorem, module docstring).
+
+    Args:
+      r_i, r_j: centres, (..., 3), μm.  n_i, n_j: unit orientations, (..., 3).
+      l_i, l_j: cylinder lengths, (...), μm.
+      closest: optional (σ*, τ*), each (...), e.g. from `closest_parameters`
+        (vmapped) or `energy.pair_closest`; computed when omitted.
+
+    Returns:
+      (Δ (..., 3) μm, s_i (...) μm, s_j (...) μm).
+    """
+    if closest is None:
+        f = closest_parameters
+        for _ in range(jnp.ndim(r_i) - 1):
+            f = jax.vmap(f)
+        closest = f(r_i, n_i, l_i, r_j, n_j, l_j)
+    sigma, tau = jax.lax.stop_gradient(closest)
+    s_i = 0.5 * l_i * sigma
+    s_j = 0.5 * l_j * tau
+    p = r_i + jnp.expand_dims(s_i, -1) * n_i
+    q = r_j + jnp.expand_dims(s_j, -1) * n_j
+    return p - q, s_i, s_j
+
+
 def segment_distance_vector(r_i, n_i, l_i, r_j, n_j, l_j, closest=None):
     """Vector from the closest point on segment j to that on segment i (μm).
 
@@ -87,11 +118,6 @@ def segment_distance_vector(r_i, n_i, l_i, r_j, n_j, l_j, closest=None):
     precomputed as ``closest = (σ*, τ*)`` (the stepper computes them once per
     step for the forces and the stiffness blocks).
 
-    Shapes: r, n (3,), l scalar; returns (3,).
+    Shapes: r, n (3,), l scalar; returns (3,) (batched: `closest_separation`).
     """
-    if closest is None:
-        closest = closest_parameters(r_i, n_i, l_i, r_j, n_j, l_j)
-    sigma, tau = jax.lax.stop_gradient(closest)
-    p = r_i + (0.5 * l_i * sigma) * n_i
-    q = r_j + (0.5 * l_j * tau) * n_j
-    return p - q
+    return closest_separation(r_i, n_i, l_i, r_j, n_j, l_j, closest)[0]

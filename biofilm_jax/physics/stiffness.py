@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 
 from .energy import gather_pairs
-from .geometry import closest_parameters
+from .geometry import closest_separation
 from .safe import safe_div, safe_sqrt
 from .surface import surface_energy
 
@@ -103,11 +103,7 @@ def surface_forces_and_hessian(r, n, l, params):
 def _gn_weights(r, n, l, alive, params, pairs, closest):
     """Per pair: ends (i, j), φ''(δ) (0 if masked or apart), unit separation ê, arc positions s_i, s_j."""
     valid, (ic, jc), (ri, ni, li, rj, nj, lj) = gather_pairs(r, n, l, alive, pairs)
-    if closest is None:
-        closest = jax.vmap(closest_parameters)(ri, ni, li, rj, nj, lj)
-    sig, tau = closest
-    si, sj = 0.5 * li * sig, 0.5 * lj * tau
-    d = (ri + si[:, None] * ni) - (rj + sj[:, None] * nj)
+    d, si, sj = closest_separation(ri, ni, li, rj, nj, lj, closest)
     dist = jnp.sqrt(jnp.maximum(jnp.sum(d * d, -1), 1e-30))
     e = d / dist[:, None]
     delta = 2.0 * params.R - dist

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from biofilm_jax.physics.geometry import closest_parameters, segment_distance_vector
+from biofilm_jax.physics.geometry import closest_parameters, closest_separation, segment_distance_vector
 
 
 def oracle_distance(ri, ni, li, rj, nj, lj):
@@ -92,3 +92,28 @@ def test_closest_parameters_carry_no_gradient():
     f = lambda r: jnp.sum(jnp.stack(closest_parameters(r, jnp.array([1.0, 0, 0]), 1.0,  # noqa: E731
                                                         jnp.zeros(3), jnp.array([0, 1.0, 0]), 1.0)))
     assert np.all(np.asarray(jax.grad(f)(jnp.array([0.1, 0.2, 0.3]))) == 0.0)
+
+
+def test_closest_separation_batched_equals_per_pair(rng):
+    """The batched separation (used by the stiffness blocks and the contact list) is the
+    per-pair `segment_distance_vector`, bit for bit, and its arc positions are σ*ℓ_i/2, τ*ℓ_j/2."""
+    M = 64
+    ri, rj = rng.normal(size=(M, 3)), rng.normal(size=(M, 3))
+    ni = rng.normal(size=(M, 3)); ni /= np.linalg.norm(ni, axis=1, keepdims=True)
+    nj = rng.normal(size=(M, 3)); nj /= np.linalg.norm(nj, axis=1, keepdims=True)
+    nj[:8] = ni[:8]  # parallel
+    li, lj = rng.uniform(0, 3, M), rng.uniform(0, 3, M)
+    li[8] = 0.0
+    args = (ri, ni, li, rj, nj, lj)
+    d, si, sj = closest_separation(*args)
+    assert d.shape == (M, 3) and si.shape == sj.shape == (M,)
+    np.testing.assert_array_equal(np.asarray(d), np.asarray(jax.vmap(segment_distance_vector)(*args)))
+    sig, tau = jax.vmap(closest_parameters)(*args)
+    np.testing.assert_array_equal(np.asarray(si), np.asarray(0.5 * li * sig))
+    np.testing.assert_array_equal(np.asarray(sj), np.asarray(0.5 * lj * tau))
+    # the closest parameters may be passed in (computed once per step)
+    d2, _, _ = closest_separation(*args, closest=(sig, tau))
+    np.testing.assert_array_equal(np.asarray(d2), np.asarray(d))
+    for k in range(M):
+        assert np.linalg.norm(np.asarray(d[k])) == pytest.approx(
+            oracle_distance(ri[k], ni[k], li[k], rj[k], nj[k], lj[k]), rel=1e-10, abs=1e-12)
