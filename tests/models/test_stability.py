@@ -13,7 +13,9 @@ Oracles (none shares code with `biofilm_jax.models.stability`):
       b3 = Eℓ³/4 + 6Eℓδ0² − (2/3)(3π − 1)Σ0Rℓ,  ∂²E_s/∂z² = 3Eℓ,
       H_w = diag((ℓ + πc)/R, ℓ(ℓ² + 3πcℓ + 24Rc)/(12R)),  c = cap arc radius;
 * dimensional analysis (a change of length unit) and limits (Σ0 → 0);
-* the simulator's own dynamics (`integrate.rates`) under the loads.
+* the simulator's own dynamics (`sim.integrate.euler_step`) under the loads.
+
+The command line (`biofilm-jax stability`) is tested in tests/cli/test_stability.py.
 """
 
 import math
@@ -23,11 +25,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from biofilm_jax.cli import main as cli_main  # noqa: E402
 from biofilm_jax.models import stability as st
-from biofilm_jax.cli import stability as stability_cli
+from biofilm_jax.params import default_params, delta0_from_sigma0, sigma0_from_delta0
 from biofilm_jax.physics.energy import total_energy
-from biofilm_jax.params import default_params, sigma0_from_delta0
 
 PI = math.pi
 
@@ -52,13 +52,13 @@ def fd_mixed(f, x0, y0, hx, hy):
     return (4 * c(hx, hy) - c(2 * hx, 2 * hy)) / 3
 
 
-# numerics shared by several tests: one compiled batch (stability_cli's chunks)
+# numerics shared by several tests: one compiled batch (threshold_table's chunks)
 LENGTHS = [0.5, 1.0, 1.5, 2.0, 2.6]
 
 
 @pytest.fixture(scope="module")
 def table():
-    return stability_cli._compute(LENGTHS, params_for())
+    return st.threshold_table(LENGTHS, params_for())
 
 
 _num = jax.jit(lambda l, p: (st.piston_thresholds(l, p), st.b3(l, p)))
@@ -73,7 +73,7 @@ def test_rest_state_is_S13_and_energy_is_the_simulators(d, R, E):
     2Eℓm = Σ0R^{1/2}ℓ/(2m^{1/2}) ⇒ m^{3/2} = Σ0R^{1/2}/(4E) ⇔ S13."""
     p = params_for(d, R, E)
     z0 = float(st.rest_height(1.3, p))
-    want = float(st.delta0_S13(p.R, p.E_surface, p.Sigma0))
+    want = float(delta0_from_sigma0(p.Sigma0, p.R, p.E_surface))
     assert R - z0 == pytest.approx(want, rel=1e-12)
     assert want == pytest.approx(d * R, rel=1e-12)
     # the one-cell energy used here is the simulator's total energy
@@ -538,51 +538,3 @@ def test_dynamics_torque_threshold(table):
 def test_dynamics_other_lengths(table, l):
     check_piston_dynamics(l, params_for(), _thr(table, l))
     check_torque_dynamics(l, params_for(), _thr(table, l))
-
-
-# ---------------------------------------------------------------------------
-# command line
-# ---------------------------------------------------------------------------
-
-
-def test_cli_json_rows(capsys, table):
-    import json
-
-    assert cli_main(["stability", "--lengths", ",".join(map(str, LENGTHS)), "--json"]) == 0
-    out = json.loads(capsys.readouterr().out)
-    rows = out["rows"]
-    assert [r["l"] for r in rows] == LENGTHS
-    for key in ("l", "p_t", "p_t_S36", "p_z", "b3", "tau_t", "tau_t_S42", "tau_peel_fixed",
-                "tau_peel_free"):
-        assert all(key in r for r in rows)
-    short, one = rows[0], rows[1]
-    assert short["p_t"] is None and short["tau_t"] is None and short["tau_peel_free"] is None
-    assert short["flat_stable"] is False and "unstable" in short["notes"][0]
-    assert short["b3"] < 0
-    assert one["p_t"] == pytest.approx(table["p_t"][1], rel=1e-12)
-    assert one["p_t_S36"] == pytest.approx(float(st.p_t_S36_printed(1.0, 0.8, out["params"][
-        "E_surface"], out["params"]["Sigma0"])), rel=1e-12)
-    assert one["tau_t"] == pytest.approx(2 * one["b3"] * out["params"]["delta0"], rel=1e-9)
-
-
-def test_cli_table_and_plot(capsys, tmp_path):
-    png = tmp_path / "thr.png"
-    assert cli_main(["stability", "--lengths", "0.5,2.0", "--plot", str(png)]) == 0
-    text = capsys.readouterr().out
-    assert "unstable" in text and "τ_peel" in text and png.stat().st_size > 10_000
-
-
-@pytest.mark.parametrize("bad", ["1.0,abc", "1.0,-2", "", "1.0,,2", "nan"])
-def test_cli_bad_lengths_one_line(capsys, bad):
-    assert cli_main(["stability", "--lengths", bad, "--json"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("biofilm-jax: error: --lengths")
-
-
-def test_cli_bad_config_one_line(capsys, tmp_path):
-    cfg = tmp_path / "bad.toml"
-    cfg.write_text("[params]\nR_um = -1.0\n")
-    assert cli_main(["stability", str(cfg), "--json"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "R_um" in err[0]
-    assert cli_main(["stability", str(tmp_path / "missing.toml")]) == 2
