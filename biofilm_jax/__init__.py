@@ -4,25 +4,31 @@ The agent-based model of Beroz et al., "Verticalization of bacterial
 biofilms", Nature Physics 14, 954 (2018), Supplementary Information
 (equations S1–S17).  Units: μm, pN, s.
 
-Modules, one per piece of physics:
-  params     parameters (frozen pytree) and the S5 / S13 conversions
-  geometry   closest points of centre-line segments
-  surface    cell–surface repulsion and adhesion S7–S11 (exact integrals)
-  energy     total energy S16, forces and torques by jax.grad
-  mobility   friction from the dissipation S15, constrained velocities S17
-  growth     exponential growth S2–S4 and division
-  integrate  overdamped stepping with |n| = 1, NaN/Inf guard (single cells)
-  stiffness  per-cell stiffness blocks for the semi-implicit step
-  colony     the jitted colony step (mechanics, removal, growth, division)
-  neighbors  jax-md neighbour lists with parked empty slots
-  contacts   the contact list pruned from them, kept valid inside jit
-  stability  single-cell thresholds p_t, τ_t (S27–S42) from the same energy
-  continuum  the two-fluid continuum model (S43–S98)
-Host side: config (TOML with units), run (chunks, capacity growth, files),
-io (HDF5 run files), render (pictures, movies), bench, cli.
+Subpackages, one per layer (each imports only the layers below it):
+  physics/   S1–S17 as pure jax.numpy: geometry, surface, energy (S16; forces by
+             jax.grad), mobility (S15, S17), growth (S2–S5), stiffness, safe
+  sim/       the colony simulator: state, schemes (Euler, SemiImplicit, Adaptive),
+             colony (the jitted step), contacts, neighbors (jax-md), integrate
+             (relaxation of a few cells), loops, run (host driver), checkpoint, bench
+  models/    stability (S18–S42) and continuum (S43–S98), from the same physics
+  analysis/  observables of runs: P(n_z), densities, pressures, events, avalanches
+  viz/       pictures, movies and plots
+  cli/       the ``biofilm-jax`` command, one module per command group
+Top level: params (the parameter pytree and the seed's numbers), config (TOML with
+units), io (HDF5 run files), errors (BiofilmError and the typed errors under it).
+The names below are the public API; equations and their tests: docs/equations.md.
 """
 
-from .config import ConfigError, ModelConfig, load_config, parse_config, validate_params
+from .config import ModelConfig, load_config, parse_config, validate_params
+from .errors import (
+    BiofilmError,
+    ConfigError,
+    ContinuumError,
+    NonFiniteStateError,
+    RunFileError,
+    SimulationError,
+    StepTooLargeError,
+)
 from .physics.energy import (
     all_pairs,
     generalized_forces,
@@ -34,7 +40,7 @@ from .physics.energy import (
 )
 from .physics.geometry import closest_parameters, segment_distance_vector
 from .physics.growth import alpha_for_ids, daughter_positions, grow_length, time_to_length
-from .sim.integrate import NonFiniteStateError, check_finite, euler_step, rates, relax
+from .sim.integrate import check_finite, euler_step, rates, relax
 from .physics.mobility import advance_orientation, friction_coefficients, velocities
 from .params import (
     Params,
@@ -50,6 +56,7 @@ from .sim.state import CellState, make_state
 from .physics.surface import area_moments, contact_integrals, surface_energy, surface_energy_terms
 
 __version__ = "0.1.0"
-from .sim.colony import StepOptions, simulate_dense
+from .sim.colony import SimCarry, StepOptions, new_carry, simulate_dense
+from .sim.schemes import Adaptive, Euler, Scheme, SemiImplicit
 from .io import RunFile, RunWriter
-from .sim.run import RunResult, StepTooLargeError, resume, simulate
+from .sim.run import Run, RunResult, resume, simulate

@@ -69,5 +69,6 @@ class Status(enum.IntFlag):
     NEIGHBOR_LIST = 4     # the jax-md list overflowed (cells per bin or pairs)
     CONTACT_LIST = 8      # the contact list overflowed
     SUBSTEPS = 16         # "adaptive": a step hit max_substeps before reaching tol
-    NON_FINITE = 32       # NaN/Inf in the state
+    NON_FINITE = 32       # NaN/Inf in a live cell
+    TOO_FAR = 64          # a cell moved more than the step-size guard (colony.MAX_MOVE·R) in one step
     BUFFERS = CELL_SLOTS | EVENT_BUFFER | NEIGHBOR_LIST | CONTACT_LIST

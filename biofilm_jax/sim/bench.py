@@ -16,29 +16,7 @@ import time
 
 import numpy as np
 
-__all__ = ["packed_colony", "bench"]
-
-
-def packed_colony(n_cells: int, params, seed: int = 0):
-    """(r, n, l) of ~n_cells horizontal cells packed in a disc at rest height (μm)."""
-    rng = np.random.default_rng(seed)
-    R, l0 = float(params.R), float(params.l0)
-    ldiv = float(params.l_div)
-    pitch_x, pitch_y = ldiv / 2 + l0 / 2 + 2 * R, 2 * R * 0.98
-    area = n_cells * pitch_x * pitch_y
-    rad = np.sqrt(area / np.pi)
-    xs = np.arange(-rad, rad + pitch_x, pitch_x)
-    ys = np.arange(-rad, rad + pitch_y, pitch_y)
-    X, Y = np.meshgrid(xs, ys)
-    X = X + (np.arange(len(ys))[:, None] % 2) * pitch_x / 2
-    pts = np.c_[X.ravel(), Y.ravel()]
-    pts = pts[np.hypot(pts[:, 0], pts[:, 1]) <= rad][:n_cells]
-    m = len(pts)
-    phi = rng.normal(0, 0.05, m)
-    n = np.c_[np.cos(phi), np.sin(phi), np.zeros(m)]
-    l = rng.uniform(l0, 0.5 * (l0 + ldiv), m)
-    r = np.c_[pts, np.full(m, R - float(params.delta0))]
-    return r, n, l
+__all__ = ["bench"]
 
 
 def bench(sizes=(100, 1000, 5000), dtypes=("float32", "float64"), schemes=("semi_implicit", "euler"),
@@ -48,8 +26,9 @@ def bench(sizes=(100, 1000, 5000), dtypes=("float32", "float64"), schemes=("semi
     import jax.numpy as jnp
 
     from ..config import parse_config
-    from .run import _Run
-    from .colony import SimCarry, empty_events
+    from .colony import new_carry
+    from .run import Run
+    from .scenes import packed_colony
     from .state import make_state
 
     rows = []
@@ -68,12 +47,8 @@ def bench(sizes=(100, 1000, 5000), dtypes=("float32", "float64"), schemes=("semi
                 m = len(l)
                 cap = 1 << int(np.ceil(np.log2(m * 1.25)))
                 state = make_state(r, n, l, float(cfg.params.alpha_mean), capacity=cap, dtype=dtype)
-                carry = SimCarry(cells=state, t=jnp.asarray(0.0, dtype), next_id=jnp.int32(m),
-                                 n_removed=jnp.int32(0), n_divisions=jnp.int32(0),
-                                 slot_overflow=jnp.asarray(False), max_move=jnp.asarray(0.0, dtype),
-                                 events=empty_events(cap, dtype), h=jnp.asarray(cfg.run.dt, dtype),
-                                 n_substeps=jnp.int32(0), n_failed=jnp.int32(0))
-                run = _Run(cfg, dtype, jax.random.PRNGKey(0))
+                carry = new_carry(state, h=cfg.run.dt, next_id=m, event_size=cap)
+                run = Run(cfg, dtype, jax.random.PRNGKey(0))
                 run.regrid(carry)
                 t0 = time.perf_counter()
                 c1, _ = run.chunk(carry, steps)

@@ -49,9 +49,10 @@ import jax.numpy as jnp
 
 from ..physics.energy import gather_pairs
 from ..physics.geometry import closest_parameters
+from .neighbors import box_positions
 
 __all__ = ["ContactList", "centre_line_move", "empty_contacts", "segment_distances", "prune", "needs_prune",
-           "drop_dead", "add_division_pairs", "DensePairs", "ListedPairs"]
+           "drop_dead", "add_division_pairs", "PairSource", "DensePairs", "ListedPairs"]
 
 
 def centre_line_move(dr, dn, l):
@@ -197,9 +198,31 @@ def add_division_pairs(cl: ContactList, divided, target, before, after) -> Conta
         l_ref=jnp.where(born, after.l, cl.l_ref), b0=jnp.where(born, at_daughters(b_m) + turn, cl.b0))
 
 
+class PairSource:
+    """What the colony step asks of the pairs it sums over (`DensePairs`, `ListedPairs`).
+
+    A pair source is a pytree carried through the step; each method returns an updated
+    copy (pure, traceable).
+    """
+
+    def refresh(self, cells, params):
+        """(source, pairs) with pairs (2, P) int32, i < j, padded with N: every pair of
+        ``cells`` that can be in contact now (re-pruning first when needed)."""
+        raise NotImplementedError
+
+    def dropped(self, alive):
+        """The source after cells not in ``alive`` (N,) were removed."""
+        raise NotImplementedError
+
+    def divided(self, ok, target, before, after):
+        """The source after the cells where ``ok`` (N,) divided, the second daughter into
+        slot ``target`` (N,); ``before`` = (r, n, l) of the mothers, ``after`` the new cells."""
+        raise NotImplementedError
+
+
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
-class DensePairs:
+class DensePairs(PairSource):
     """All pairs of a fixed capacity (small colonies; pure, vmap- and grad-able)."""
 
     pairs: Any
@@ -216,7 +239,7 @@ class DensePairs:
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
-class ListedPairs:
+class ListedPairs(PairSource):
     """The jax-md neighbour list and the contact list pruned from it (module docstring).
 
     Attributes:
@@ -234,8 +257,8 @@ class ListedPairs:
     skin: Any
 
     def positions(self, cells):
-        xy = cells.r[:, :2] + self.origin
-        return jnp.where(cells.alive[:, None], xy, self.park)
+        """(N, 2) positions of the cells in jax-md's box (`neighbors.box_positions`)."""
+        return box_positions(cells.r, cells.alive, self.origin, self.park)
 
     def refresh(self, cells, params):
         """Re-prune when the list may miss a contact; return (self, pairs (2, P))."""

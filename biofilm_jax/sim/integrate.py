@@ -16,14 +16,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..errors import NonFiniteStateError
 from ..physics.energy import generalized_forces
 from ..physics.mobility import advance_orientation, friction_coefficients, velocities
+from .loops import repeated
 
-__all__ = ["rates", "euler_step", "relax", "NonFiniteStateError", "check_finite"]
-
-
-class NonFiniteStateError(FloatingPointError):
-    """A NaN or Inf appeared in the state; the message names time, cell and quantity."""
+__all__ = ["rates", "euler_step", "relax", "NonFiniteStateError", "check_finite", "first_nonfinite"]
 
 
 @jax.jit
@@ -62,16 +60,20 @@ def euler_step(r, n, l, alive, params, dt, pairs=None, F_ext=None, G_ext=None):
 
 @partial(jax.jit, static_argnames=("n_steps",))
 def _relax_chunk(r, n, l, alive, params, dt, n_steps, pairs, F_ext, G_ext):
-    def body(carry, _):
-        r, n = carry
-        return euler_step(r, n, l, alive, params, dt, pairs, F_ext, G_ext), None
-
-    (r, n), _ = jax.lax.scan(body, (r, n), None, length=n_steps)
-    return r, n
+    step = lambda q: euler_step(*q[:2], l, alive, params, dt, pairs, F_ext, G_ext)  # noqa: E731
+    return repeated(step, n_steps)((r, n))
 
 
-def _first_nonfinite(fields):
-    """(name, component, cells) of the first field with NaN/Inf, or None."""
+def first_nonfinite(fields):
+    """The first NaN/Inf of named per-cell arrays (host side), or None.
+
+    Args:
+      fields: name → array with cells on axis 0.
+    Returns:
+      (name, component, cells, value): the field, its component ("[x]" for (M, 3)
+      arrays, "" for (M,)), the indices (into axis 0) of every cell with a NaN/Inf in
+      that field, and the first bad value; None if all are finite.
+    """
     for name, arr in fields.items():
         a = np.asarray(arr)
         bad = ~np.isfinite(a)
@@ -93,7 +95,7 @@ def check_finite(t, **fields):
       t: simulated time (s) of the state, for the message.
       fields: name → array with cells on axis 0 (e.g. r=..., n=...).
     """
-    found = _first_nonfinite(fields)
+    found = first_nonfinite(fields)
     if found is None:
         return
     name, comp, cells, value = found
@@ -118,7 +120,7 @@ def relax(r, n, l, alive, params, t_end, dt, pairs=None, F_ext=None, G_ext=None,
 
     Stability of the explicit step needs dt below ~2× the fastest
     relaxation time; for a cell on the surface that is the vertical mode,
-    τ_z = η0 / (3 E) (2.3 ms at η0 = 20 Pa·s).
+    τ_z = η0 / (3 E0), E0 = Y/(2 − 2ν²) ≈ 296 Pa (22.5 ms at η0 = 20 Pa·s).
     """
     n_total = int(round(float(t_end) / float(dt)))
     if n_total < 0:
@@ -131,7 +133,7 @@ def relax(r, n, l, alive, params, t_end, dt, pairs=None, F_ext=None, G_ext=None,
     while done < n_total:
         k = min(chunk_steps, n_total - done)
         r1, n1 = _relax_chunk(r, n, l, alive, params, dt, k, pairs, F_ext, G_ext)
-        if _first_nonfinite({"r": r1, "n": n1}) is not None:
+        if first_nonfinite({"r": r1, "n": n1}) is not None:
             # replay the chunk step by step to report the first bad step exactly
             for i in range(k):
                 r, n = _euler_step_jit(r, n, l, alive, params, dt, pairs, F_ext, G_ext)

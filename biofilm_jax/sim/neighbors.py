@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-__all__ = ["NeighborGrid", "contact_cutoff"]
+__all__ = ["NeighborGrid", "contact_cutoff", "box_positions"]
 
 
 _NEIGHBOR_FNS: dict = {}
@@ -46,6 +46,15 @@ def _neighbor_fns(box: tuple, cutoff: float, skin: float, capacity_multiplier: f
             capacity_multiplier=capacity_multiplier,
             format=partition.NeighborListFormat.OrderedSparse)
     return _NEIGHBOR_FNS[key]
+
+
+def box_positions(r, alive, origin, park):
+    """(N, 2) positions fed to jax-md: live cells' in-plane centres shifted into the box by
+    ``origin`` (2,), empty slots at their parking places ``park`` (N, 2).  Traceable."""
+    import jax.numpy as jnp
+
+    xy = r[:, :2] + jnp.asarray(origin, r.dtype)
+    return jnp.where(alive[:, None], xy, jnp.asarray(park, r.dtype))
 
 
 def contact_cutoff(R: float, l_max: float) -> float:
@@ -132,10 +141,7 @@ class NeighborGrid:
         """(capacity, 2) positions fed to jax-md: live cells in the box, empty slots parked.
 
         Traceable (used inside the jitted stepper)."""
-        import jax.numpy as jnp
-
-        xy = r[:, :2] + jnp.asarray(self.origin, r.dtype)
-        return jnp.where(alive[:, None], xy, jnp.asarray(self.park, r.dtype))
+        return box_positions(r, alive, self.origin, self.park)
 
     def allocate(self, r, alive, min_cell_capacity: int = 0):
         """A new jax-md neighbour list for the state (host side, not jit-able).

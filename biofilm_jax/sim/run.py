@@ -1,15 +1,18 @@
 """Host driver of a colony run: chunks, capacity growth, neighbour lists, files.
 
 `simulate` grows a colony from its founders to ``run.t_end`` in jitted chunks
-of one frame interval each (`colony.run_chunk`).  Between chunks it
+of one frame interval each (`colony.run_chunk`), as a short loop over the named
+steps of a `Run`:
 
-* checks every overflow flag — cell slots, event buffers, the neighbour
-  list — and, if one is set, grows that buffer (capacity ×2) and *redoes*
-  the chunk from its start state, so no cell and no event is ever dropped;
-* checks the state for NaN/Inf and, if found, replays the chunk step by step
-  to report the first bad step (time, cell id, quantity);
-* writes the frame, the events and a checkpoint to the HDF5 run file, and
-  flushes it.
+* `Run.advance` — run the chunk and read its status word (`errors.Status`) once; if a
+  buffer overflowed — cell slots, event buffers, the neighbour list, the contact list —
+  grow that buffer and *redo* the chunk from its start state, so no cell and no event
+  is ever dropped;
+* `Run.check` — raise on a failure bit: NaN/Inf (the chunk is replayed step by step to
+  name the first bad step, the quantity and the cell id), a cell moved more than
+  `colony.MAX_MOVE`·R in one step, an adaptive step that missed its tolerance;
+* `_write` — the frame, the events and (every ``checkpoint_every`` frames) a checkpoint
+  (`checkpoint`) to the HDF5 run file, flushed.
 
 Resuming (`resume`) restores the checkpoint — state, capacity, neighbour
 grid — and continues; because each chunk rebuilds its neighbour list from
@@ -25,22 +28,19 @@ import time
 
 import numpy as np
 
-__all__ = ["simulate", "resume", "RunResult", "initial_carry", "summarize_cells", "StepTooLargeError"]
+from ..errors import NonFiniteStateError, Status, StepTooLargeError
+from ..physics.surface import is_vertical, touches_surface
+from . import checkpoint
+from .colony import MAX_MOVE
+from .integrate import first_nonfinite
 
-#: Largest displacement (in units of R) any point of a cell may make in one step: an
-#: unstable step grows geometrically and crosses it within a few steps, while the fast but
-#: physical relaxation of a detached cell in full 3D (≈ 1 μm/s) stays below it.
-MAX_MOVE = 2.0
-
+__all__ = ["simulate", "resume", "Run", "RunResult", "initial_carry", "summarize_cells", "StepTooLargeError",
+           "NonFiniteStateError", "run_dtype"]
 
 #: jax-md's own skin (dr_threshold, μm).  The jax-md list is consulted only when the
 #: contact list is re-pruned — by then a division has almost always moved a cell by
 #: ~1 μm, so it is rebuilt anyway — and a small skin keeps its bins and rebuilds small.
 JAXMD_SKIN = 0.05
-
-
-class StepTooLargeError(FloatingPointError):
-    """A cell moved more than MAX_MOVE·R in one step: dt is too large to be trusted."""
 
 
 @dataclasses.dataclass
@@ -54,7 +54,8 @@ class RunResult:
     wall_time: float
 
 
-def _dtype(name):
+def run_dtype(name: str):
+    """The JAX float dtype of a config's ``run.dtype`` (enables x64 for "float64")."""
     import jax
     import jax.numpy as jnp
 
@@ -66,12 +67,14 @@ def _dtype(name):
 
 
 def initial_carry(cfg, dtype, capacity: int, key):
-    """Founders (config [init]) in a carry of the given capacity."""
+    """Founders (config [init]) in a carry of the given capacity: ``init.n_cells`` cells on
+    a square lattice of pitch ``init.spacing`` at rest height R − δ0 (S13), horizontal,
+    the first along x and the others at random in-plane angles."""
     import jax
     import jax.numpy as jnp
 
-    from .colony import SimCarry, empty_events
     from ..physics.growth import alpha_for_ids
+    from .colony import new_carry
     from .state import make_state
 
     p = cfg.params
@@ -86,101 +89,29 @@ def initial_carry(cfg, dtype, capacity: int, key):
     z = float(p.R) - float(p.delta0)
     r = np.c_[xy, np.full(m, z)]
     state = make_state(r, n, float(p.l0), 0.0, capacity=capacity, dtype=dtype)
-    pd = p.astype(dtype)
-    alpha = alpha_for_ids(key, state.id, pd)
+    alpha = alpha_for_ids(key, state.id, p.astype(dtype))
     state = state.replace(alpha=jnp.where(state.alive, alpha, 0.0))
-    return SimCarry(cells=state, t=jnp.asarray(0.0, dtype), next_id=jnp.int32(m),
-                    n_removed=jnp.int32(0), n_divisions=jnp.int32(0),
-                    slot_overflow=jnp.asarray(False), max_move=jnp.asarray(0.0, dtype),
-                    events=empty_events(max(64, capacity), dtype), h=jnp.asarray(cfg.run.dt, dtype),
-                    n_substeps=jnp.int32(0), n_failed=jnp.int32(0))
-
-
-def _grow_capacity(carry, capacity):
-    import jax.numpy as jnp
-
-    c = carry.cells
-    pad = capacity - c.capacity
-
-    def p(x, fill):
-        return jnp.concatenate([x, jnp.full((pad,) + x.shape[1:], fill, x.dtype)])
-
-    n_pad = jnp.zeros((pad, 3), c.n.dtype).at[:, 0].set(1.0)
-    cells = c.replace(r=p(c.r, 0.0), n=jnp.concatenate([c.n, n_pad]), l=p(c.l, 0.0),
-                      alpha=p(c.alpha, 0.0), alive=p(c.alive, False), id=p(c.id, -1),
-                      parent=p(c.parent, -1), t_birth=p(c.t_birth, 0.0))
-    return dataclasses.replace(carry, cells=cells)
+    return new_carry(state, h=cfg.run.dt, next_id=m)
 
 
 def summarize_cells(cells: dict, R: float) -> dict:
-    """Counts of a frame's live cells: surface-touching, vertical fraction (n_z > 0.5)."""
-    r, n, l = cells["r"], cells["n"], cells["l"]
-    touching = r[:, 2] - 0.5 * l * np.abs(n[:, 2]) < R
-    vertical = np.abs(n[:, 2]) > 0.5
+    """Counts of a frame's live cells: alive, on the surface (`surface.touches_surface`),
+    and the vertical fraction of the surface cells (`surface.is_vertical`)."""
+    touching = touches_surface(cells["r"], cells["n"], cells["l"], R)
     ns = int(touching.sum())
-    return {"n_alive": int(len(l)), "n_surface": ns,
-            "vertical_fraction": float((vertical & touching).sum() / ns) if ns else 0.0}
+    vertical = is_vertical(cells["n"]) & touching
+    return {"n_alive": int(len(cells["l"])), "n_surface": ns,
+            "vertical_fraction": float(vertical.sum() / ns) if ns else 0.0}
 
 
-class _Run:
-    """State of one run on the host (buffers, grid, file)."""
-
-    def __init__(self, cfg, dtype, key):
-        from .colony import StepOptions
-
-        self.cfg, self.dtype, self.key = cfg, dtype, key
-        self.params = cfg.params.astype(dtype)
-        self.opts = StepOptions(mode=cfg.mode, scheme=cfg.run.scheme, tol=float(cfg.run.tol),
-                                max_substeps=int(cfg.run.max_substeps),
-                                division_angle_sd=float(cfg.run.division_angle_sd))
-        from .neighbors import contact_cutoff
-
-        self.skin = float(cfg.run.skin)
-        # centre distance at which two cells can come within 2R + skin (2% above ℓ_div:
-        # a step may carry a cell slightly past it before it divides)
-        self.cutoff = contact_cutoff(float(cfg.params.R), 1.02 * float(cfg.params.l_div)) + self.skin
-        self.pairs_per_slot = 32    # jax-md list: ~24 per cell in a packed vertical core
-        self.contacts_per_slot = 4  # contact list: ~3 per cell (pairs within 2R + skin)
-        self.cell_capacity = 32     # cells per bin of jax-md's cell list (~18 in a vertical core)
-
-    def regrid(self, carry):
-        from .neighbors import NeighborGrid
-
-        c = carry.cells
-        alive = np.asarray(c.alive)
-        xy = np.asarray(c.r)[alive, :2]
-        centre = self.centre if hasattr(self, "centre") else None
-        self.grid = NeighborGrid.build(xy, c.capacity, self.cutoff, JAXMD_SKIN, centre=centre)
-        self.centre = self.grid.centre  # the colony's origin stays put for the whole run
-        self.allocate(carry)
-
-    def allocate(self, carry):
-        """A jax-md list for the state; buffer sizes are fixed multiples of the capacity,
-        so that a run compiles once per capacity (and per buffer growth)."""
-        import jax.numpy as jnp
-
-        c = carry.cells
-        N = c.capacity
-        nb = self.grid.allocate(c.r, c.alive, min_cell_capacity=self.cell_capacity)
-        self.cell_capacity = max(self.cell_capacity, nb.cell_list_capacity or 0)
-        target = self.pairs_per_slot * N
-        occ = int(np.sum(np.asarray(nb.idx[0]) < N))
-        while occ > 0.75 * target:
-            self.pairs_per_slot *= 2
-            target = self.pairs_per_slot * N
-        nb = dataclasses.replace(nb, idx=_fit_pairs(nb.idx, target, N), max_occupancy=target)
-        self.nbrs = nb
-        self.origin = jnp.asarray(self.grid.origin, self.dtype)
-        self.park = jnp.asarray(self.grid.park, self.dtype)
-
-    def chunk(self, carry, n_steps):
-        from .colony import run_chunk
-
-        import jax.numpy as jnp
-
-        return run_chunk(carry, self.nbrs, self.origin, self.park, jnp.asarray(self.skin, self.dtype),
-                         self.params, jnp.asarray(self.cfg.run.dt, self.dtype), self.key, n_steps, self.opts,
-                         self.contacts_per_slot * carry.cells.capacity)
+def _grown_capacity(capacity: int, n_alive: int) -> int:
+    """The next cell capacity: ×4 while small (each new capacity costs a compile), ×2 from
+    1,024 slots, and at least twice the live cells."""
+    grow = lambda c: 4 * c if c < 1024 else 2 * c  # noqa: E731
+    cap = grow(capacity)
+    while cap < 2 * n_alive:
+        cap = grow(cap)
+    return cap
 
 
 def _fit_pairs(idx, size, N):
@@ -193,59 +124,256 @@ def _fit_pairs(idx, size, N):
     return jnp.concatenate([idx, jnp.full((2, size - M), N, idx.dtype)], axis=1)
 
 
-def _finite(cells, alive):
-    return all(np.all(np.isfinite(np.asarray(a)[alive])) for a in (cells.r, cells.n, cells.l))
+class Run:
+    """One colony run on the host: its config, the step's static options, the buffer
+    sizes, the neighbour grid and the current jax-md list.
+
+    ``Run(cfg)`` is the public constructor (the driver, ``bench`` and the tests use it);
+    ``founders()`` or ``restore(arrays, attrs)`` give the first carry, ``advance(carry,
+    k)`` the carry k steps later, with every buffer grown as needed.
+    """
+
+    def __init__(self, cfg, dtype=None, key=None):
+        import jax
+
+        from .colony import StepOptions
+        from .neighbors import contact_cutoff
+        from .schemes import scheme_named
+
+        self.cfg = cfg
+        self.dtype = run_dtype(cfg.run.dtype) if dtype is None else dtype
+        self.key = jax.random.PRNGKey(cfg.run.seed) if key is None else key
+        self.params = cfg.params.astype(self.dtype)
+        scheme = scheme_named(cfg.run.scheme, tol=float(cfg.run.tol), max_substeps=int(cfg.run.max_substeps))
+        self.opts = StepOptions(mode=cfg.mode, scheme=scheme, division_angle_sd=float(cfg.run.division_angle_sd))
+        self.dt = float(cfg.run.dt)
+        self.steps_per_frame = max(1, int(round(cfg.run.frame_interval / self.dt)))
+        self.frame_dt = self.steps_per_frame * self.dt
+        self.n_frames = int(math.ceil(cfg.run.t_end / self.frame_dt - 1e-9))
+        self.skin = float(cfg.run.skin)
+        # centre distance at which two cells can come within 2R + skin (2% above ℓ_div:
+        # a step may carry a cell slightly past it before it divides)
+        self.cutoff = contact_cutoff(float(cfg.params.R), 1.02 * float(cfg.params.l_div)) + self.skin
+        self.pairs_per_slot = 32    # jax-md list: ~24 per cell in a packed vertical core
+        self.contacts_per_slot = 4  # contact list: ~3 per cell (pairs within 2R + skin)
+        self.cell_capacity = 32     # cells per bin of jax-md's cell list (~18 in a vertical core)
+        self.grid = None            # `neighbors.NeighborGrid`, built by `regrid`
+        self.centre = None          # the colony's origin, fixed for the whole run
+        self.nbrs = self.origin = self.park = None  # the jax-md list and its layout (device)
+
+    # --- the first carry -------------------------------------------------------
+    def founders(self):
+        """The carry of the config's founders, at the initial capacity, with a grid."""
+        m = self.cfg.init.n_cells
+        capacity = self.cfg.run.capacity or max(64, 1 << int(math.ceil(math.log2(2 * m))))
+        carry = initial_carry(self.cfg, self.dtype, capacity, self.key)
+        self.regrid(carry)
+        return carry
+
+    def restore(self, arrays: dict, attrs: dict):
+        """The carry, buffer sizes and grid of a checkpoint (`checkpoint.checkpoint`)."""
+        from .neighbors import NeighborGrid
+
+        carry = checkpoint.restore(arrays, attrs, self.dtype, self.dt)
+        for name in checkpoint.BUFFER_SIZES:
+            if name in attrs:
+                setattr(self, name, int(attrs[name]))
+        self.grid = NeighborGrid.restore(arrays, self.cutoff, JAXMD_SKIN)
+        self.centre = self.grid.centre
+        self.allocate(carry)
+        return carry
+
+    # --- neighbour lists ---------------------------------------------------------
+    def regrid(self, carry):
+        """A new grid (box, parking lattice) for the carry's capacity and extent."""
+        from .neighbors import NeighborGrid
+
+        c = carry.cells
+        xy = np.asarray(c.r)[np.asarray(c.alive), :2]
+        self.grid = NeighborGrid.build(xy, c.capacity, self.cutoff, JAXMD_SKIN, centre=self.centre)
+        self.centre = self.grid.centre
+        self.allocate(carry)
+
+    def allocate(self, carry):
+        """A jax-md list for the state; buffer sizes are fixed multiples of the capacity,
+        so that a run compiles once per capacity (and per buffer growth)."""
+        import jax.numpy as jnp
+
+        c = carry.cells
+        N = c.capacity
+        nb = self.grid.allocate(c.r, c.alive, min_cell_capacity=self.cell_capacity)
+        self.cell_capacity = max(self.cell_capacity, nb.cell_list_capacity or 0)
+        occ = int(np.sum(np.asarray(nb.idx[0]) < N))
+        while occ > 0.75 * self.pairs_per_slot * N:
+            self.pairs_per_slot *= 2
+        target = self.pairs_per_slot * N
+        self.nbrs = dataclasses.replace(nb, idx=_fit_pairs(nb.idx, target, N), max_occupancy=target)
+        self.origin = jnp.asarray(self.grid.origin, self.dtype)
+        self.park = jnp.asarray(self.grid.park, self.dtype)
+
+    # --- chunks --------------------------------------------------------------------
+    def chunk(self, carry, n_steps: int):
+        """(carry, pairs) after n_steps steps at the current buffer sizes (no checks)."""
+        import jax.numpy as jnp
+
+        from .colony import run_chunk
+
+        return run_chunk(carry, self.nbrs, self.origin, self.park, jnp.asarray(self.skin, self.dtype),
+                         self.params, jnp.asarray(self.dt, self.dtype), self.key, n_steps, self.opts,
+                         self.contacts_per_slot * carry.cells.capacity)
+
+    def steps_left(self, carry) -> int:
+        """Steps of the next chunk: one frame interval, or what is left of t_end."""
+        return min(self.steps_per_frame, int(round((self.cfg.run.t_end - float(carry.t)) / self.dt)))
+
+    def advance(self, carry, n_steps: int):
+        """The carry n_steps later, every buffer grown as needed (nothing dropped), the
+        failures raised (`check`).  Keeps the jax-md list for the next chunk."""
+        import jax.numpy as jnp
+
+        start = dataclasses.replace(carry, status=jnp.zeros_like(carry.status),
+                                    max_move=jnp.zeros_like(carry.max_move), events=_empty_like(carry.events))
+        while True:
+            new, ps = self.chunk(start, n_steps)
+            status = Status(int(new.status))
+            if status & Status.NON_FINITE or not status & Status.BUFFERS:
+                break  # (a blown-up state is reported, not given bigger buffers)
+            start = self._grow(start, new, ps, status)
+        self.check(start, new, n_steps)
+        self.nbrs = ps.nbrs
+        return new
+
+    def _grow(self, start, new, ps, status):
+        """The chunk's start state with the first overflowed buffer grown (in the order
+        cell slots, event buffers, neighbour list, contact list), to be redone."""
+        from .neighbors import NeighborGrid
+
+        E = start.events.div_t.shape[0]
+        if status & Status.CELL_SLOTS:
+            cap = _grown_capacity(start.cells.capacity, int(np.sum(np.asarray(start.cells.alive))))
+            start = dataclasses.replace(start, cells=start.cells.with_capacity(cap),
+                                        events=_empty_events(max(E, cap), self.dtype))
+            self.regrid(start)
+        elif status & Status.EVENT_BUFFER:
+            nd, nr = int(new.events.n_div), int(new.events.n_rem)
+            start = dataclasses.replace(start, events=_empty_events(2 * max(nd, nr, E), self.dtype))
+        elif status & Status.NEIGHBOR_LIST:
+            cells_over, pairs_over = NeighborGrid.overflows(ps.nbrs)
+            if cells_over:
+                self.cell_capacity = int(1.5 * self.cell_capacity)
+            if pairs_over:
+                self.pairs_per_slot *= 2
+            self.allocate(start)
+        else:  # Status.CONTACT_LIST
+            self.contacts_per_slot *= 2
+        return start
+
+    def check(self, start, new, n_steps: int):
+        """Raise the typed error of the chunk's first failure bit, if any."""
+        status = Status(int(new.status))
+        t0, t1, dt = float(start.t), float(start.t) + n_steps * self.dt, self.dt
+        if status & Status.NON_FINITE:
+            self.locate_blowup(start, n_steps)
+        if status & Status.SUBSTEPS:
+            s = self.opts.scheme
+            raise StepTooLargeError(
+                f"the adaptive scheme could not reach tol = {s.tol:g} R within {s.max_substeps} substeps of "
+                f"a step of dt = {dt:g} s between t = {t0:g} s and {t1:g} s: reduce run.dt_s or loosen run.tol_R")
+        if status & Status.TOO_FAR:
+            raise StepTooLargeError(
+                f"a cell moved {float(new.max_move):.3g} μm in one step of dt = {dt:g} s between "
+                f"t = {t0:g} s and {t1:g} s (more than {MAX_MOVE:g} R): the step is too large "
+                "for the mechanics (or the cells overlap too much); reduce run.dt_s")
+
+    def locate_blowup(self, start, n_steps: int):
+        """Replay a chunk one step at a time; raise `NonFiniteStateError` at the first
+        non-finite state, naming the time, the quantity and the cell by its id."""
+        carry = start
+        for i in range(n_steps):
+            new, _ = self.chunk(carry, 1)
+            alive = np.asarray(carry.cells.alive)
+            found = first_nonfinite({k: np.asarray(getattr(new.cells, k))[alive] for k in ("r", "n", "l")})
+            if found is not None:
+                name, comp, cells, value = found
+                ids = np.asarray(carry.cells.id)[alive][cells]
+                raise NonFiniteStateError(
+                    f"non-finite {name}{comp} = {value} of cell id {int(ids[0])}"
+                    f"{f' (and {len(ids) - 1} more)' if len(ids) > 1 else ''} at "
+                    f"t = {float(start.t) + (i + 1) * self.dt:.6g} s: the step is probably too large for the "
+                    "stiffest mode, or cells overlap too much")
+            carry = new
+        raise NonFiniteStateError(f"non-finite state in the chunk starting at t = {float(start.t):g} s")
 
 
-def _locate_blowup(run, carry0, n_steps, t0):
-    """Replay a chunk one step at a time; raise at the first non-finite state,
-    naming the time, the quantity and the cell by its id."""
-    from .integrate import NonFiniteStateError, _first_nonfinite
+def _empty_events(size, dtype):
+    from .colony import empty_events
 
-    carry = carry0
-    for i in range(n_steps):
-        new, _ = run.chunk(carry, 1)
-        alive = np.asarray(carry.cells.alive)
-        found = _first_nonfinite({k: np.asarray(getattr(new.cells, k))[alive] for k in ("r", "n", "l")})
-        if found is not None:
-            name, comp, cells, value = found
-            ids = np.asarray(carry.cells.id)[alive][cells]
-            raise NonFiniteStateError(
-                f"non-finite {name}{comp} = {value} of cell id {int(ids[0])}"
-                f"{f' (and {len(ids) - 1} more)' if len(ids) > 1 else ''} at "
-                f"t = {t0 + (i + 1) * run.cfg.run.dt:.6g} s: the step is probably too large for the "
-                "stiffest mode, or cells overlap too much")
-        carry = new
-    raise NonFiniteStateError(f"non-finite state in the chunk starting at t = {t0:g} s")
+    return empty_events(size, dtype)
 
 
-def _cells_dict(cells):
-    alive = np.asarray(cells.alive)
-    return {k: np.asarray(getattr(cells, k))[alive] for k in
-            ("r", "n", "l", "alpha", "id", "parent", "t_birth")}
+def _empty_like(ev):
+    return _empty_events(ev.div_t.shape[0], ev.div_t.dtype)
 
 
-def _events_dicts(ev):
-    nd, nr = int(ev.n_div), int(ev.n_rem)
-    div = {"t": np.asarray(ev.div_t)[:nd], "mother": np.asarray(ev.div_mother)[:nd],
-           "d1": np.asarray(ev.div_d1)[:nd], "d2": np.asarray(ev.div_d2)[:nd]}
-    rem = {"t": np.asarray(ev.rem_t)[:nr], "id": np.asarray(ev.rem_id)[:nr],
-           "r": np.asarray(ev.rem_r)[:nr], "n": np.asarray(ev.rem_n)[:nr], "l": np.asarray(ev.rem_l)[:nr]}
-    return div, rem
+class _Progress:
+    """The tqdm bar of a run: simulated hours, cells, removed, vertical fraction, speed."""
+
+    def __init__(self, cfg, t_frame: float, t_start: float, enabled: bool):
+        """t_frame: time (s) of the first frame of this session, where the bar starts;
+        t_start: simulated time (s) of the start state, for the speed."""
+        from tqdm.auto import tqdm
+
+        self.R, self.t_start, self.wall0 = float(cfg.params.R), t_start, time.perf_counter()
+        self.bar = tqdm(total=round(cfg.run.t_end / 3600, 4), unit="h", disable=not enabled, desc="biofilm",
+                        bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} h sim [{elapsed}<{remaining}{postfix}]")
+        self.bar.update(round(t_frame / 3600, 4))
+
+    def show(self, carry, cells):
+        s = summarize_cells(cells, self.R)
+        t = float(carry.t)
+        speed = (t - self.t_start) / 60.0 / max(1e-9, time.perf_counter() - self.wall0)
+        self.bar.set_postfix_str(f"{s['n_alive']} cells, {int(carry.n_removed)} removed, "
+                                 f"vertical {100 * s['vertical_fraction']:.0f}%, {speed:.1f} sim-min/s")
+        self.bar.update(min(self.bar.total, round(t / 3600, 4)) - self.bar.n)  # no drift of rounding
+
+    def close(self):
+        self.bar.close()
 
 
-def _checkpoint_arrays(carry, run):
-    c = carry.cells
-    arrays = {k: np.asarray(getattr(c, k)) for k in ("r", "n", "l", "alpha", "alive", "id", "parent", "t_birth")}
-    arrays.update(run.grid.to_arrays())
-    attrs = {"t": float(carry.t), "next_id": int(carry.next_id), "n_removed": int(carry.n_removed),
-             "n_divisions": int(carry.n_divisions), "event_size": int(carry.events.div_t.shape[0]),
-             "h": float(carry.h), "n_substeps": int(carry.n_substeps),
-             # buffer sizes: they fix the order of the pair sums, so a resumed run
-             # must use the same ones to reproduce the uninterrupted run bit for bit
-             "pairs_per_slot": run.pairs_per_slot, "contacts_per_slot": run.contacts_per_slot,
-             "cell_capacity": run.cell_capacity}
-    return arrays, attrs
+def _new_writer(out, cfg, carry):
+    """A fresh run file holding the config and frame 0 (None when ``out`` is None)."""
+    if not out:
+        return None
+    from ..config import config_to_dict
+    from ..io import RunWriter
+
+    writer = RunWriter(out, config_to_dict(cfg), mode="w", float_dtype=cfg.run.dtype)
+    writer.write_frame(0.0, checkpoint.cells_dict(carry.cells), 0, 0)
+    writer.flush()
+    return writer
+
+
+def _write(writer, carry, cells, run, with_checkpoint: bool):
+    """The chunk's events and its last frame (and a checkpoint) into the run file, flushed."""
+    div, rem = checkpoint.events_dicts(carry.events)
+    writer.write_events(div, rem)
+    writer.write_frame(float(carry.t), cells, int(carry.n_removed), int(carry.n_divisions))
+    if with_checkpoint:
+        arrays, attrs = checkpoint.checkpoint(carry, run)
+        attrs["frame"] = writer.f["frames/t"].shape[0]
+        writer.write_checkpoint(arrays, attrs)
+    writer.flush()
+
+
+def _result(out, carry, cells, run, wall0) -> RunResult:
+    summary = summarize_cells(cells, float(run.cfg.params.R))
+    summary.update(t=float(carry.t), n_removed=int(carry.n_removed), n_divisions=int(carry.n_divisions),
+                   capacity=int(carry.cells.capacity))
+    if run.cfg.run.scheme == "adaptive":
+        summary["substeps"] = int(carry.n_substeps)
+    summary["wall_time_s"] = wall = time.perf_counter() - wall0
+    return RunResult(path=str(out) if out else None, t=float(carry.t), cells=cells, summary=summary,
+                     wall_time=wall)
 
 
 def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frames=None):
@@ -255,159 +383,47 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
       cfg: a `config.ModelConfig` (see `config.load_config`).
       out: path of the run file (None: keep only the final state in memory).
       progress: show a tqdm progress bar (simulated time, cells, speed).
-      resume_from: internal, used by `resume`.
+      resume_from: internal, used by `resume`: (arrays, attrs, frame, writer).
       stop_after_frames: stop after this many new frames (tests, interruption).
 
     Returns:
       `RunResult` with the final live cells (numpy) and a summary.
 
     Raises:
-      integrate.NonFiniteStateError naming time, cell and quantity if the
-      state blows up (the file keeps every frame before).
+      `errors.NonFiniteStateError` naming time, cell and quantity if the state blows
+      up, `errors.StepTooLargeError` if a step is too large (the file keeps every
+      frame before).
     """
-    import jax
-    import jax.numpy as jnp
-    from tqdm.auto import tqdm
-
-    from ..config import config_to_dict
-    from ..io import RunWriter
-    from .colony import SimCarry, empty_events
-    from .neighbors import NeighborGrid
-    from .state import CellState
-
     wall0 = time.perf_counter()
-    dtype = _dtype(cfg.run.dtype)
-    key = jax.random.PRNGKey(cfg.run.seed)
-    run = _Run(cfg, dtype, key)
-    R = float(cfg.params.R)
-    dt = cfg.run.dt
-    steps_per_frame = max(1, int(round(cfg.run.frame_interval / dt)))
-    frame_dt = steps_per_frame * dt
-    n_frames = int(math.ceil(cfg.run.t_end / frame_dt - 1e-9))
-
+    run = Run(cfg)
     if resume_from is None:
-        m = cfg.init.n_cells
-        capacity = cfg.run.capacity or max(64, 1 << int(math.ceil(math.log2(2 * m))))
-        carry = initial_carry(cfg, dtype, capacity, key)
-        run.regrid(carry)
-        frame0 = 0
-        writer = RunWriter(out, config_to_dict(cfg), mode="w", float_dtype=cfg.run.dtype) if out else None
-        if writer:
-            writer.write_frame(0.0, _cells_dict(carry.cells), 0, 0)
-            writer.flush()
+        carry, frame0 = run.founders(), 0
+        writer = _new_writer(out, cfg, carry)
     else:
         arrays, attrs, frame0, writer = resume_from
-        cells = CellState(**{k: jnp.asarray(arrays[k], dtype) if arrays[k].dtype.kind == "f"
-                             else jnp.asarray(arrays[k]) for k in
-                             ("r", "n", "l", "alpha", "alive", "id", "parent", "t_birth")})
-        carry = SimCarry(cells=cells, t=jnp.asarray(attrs["t"], dtype), next_id=jnp.int32(attrs["next_id"]),
-                         n_removed=jnp.int32(attrs["n_removed"]), n_divisions=jnp.int32(attrs["n_divisions"]),
-                         slot_overflow=jnp.asarray(False), max_move=jnp.asarray(0.0, dtype),
-                         events=empty_events(int(attrs["event_size"]), dtype),
-                         h=jnp.asarray(attrs.get("h", cfg.run.dt), dtype),
-                         n_substeps=jnp.int32(attrs.get("n_substeps", 0)), n_failed=jnp.int32(0))
-        for name in ("pairs_per_slot", "contacts_per_slot", "cell_capacity"):
-            if name in attrs:
-                setattr(run, name, int(attrs[name]))
-        run.grid = NeighborGrid.restore(arrays, run.cutoff, JAXMD_SKIN)
-        run.centre = run.grid.centre
-        run.allocate(carry)
-
-    bar = tqdm(total=round(cfg.run.t_end / 3600, 4), unit="h", disable=not progress,
-               desc="biofilm", bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} h sim [{elapsed}<{remaining}{postfix}]")
-    bar.update(round(frame0 * frame_dt / 3600, 4))
-    last_cells = None
-    t_start = float(carry.t)
+        carry = run.restore(arrays, attrs)
+    cells = checkpoint.cells_dict(carry.cells)
+    bar = _Progress(cfg, frame0 * run.frame_dt, float(carry.t), progress)
     try:
-        written = 0
-        for frame in range(frame0, n_frames):
-            t0 = float(carry.t)
-            k = min(steps_per_frame, int(round((cfg.run.t_end - t0) / dt)))
+        for written, frame in enumerate(range(frame0, run.n_frames), start=1):
+            k = run.steps_left(carry)
             if k <= 0:
                 break
-            start = dataclasses.replace(carry, slot_overflow=jnp.asarray(False),
-                                        max_move=jnp.zeros_like(carry.max_move),
-                                        events=empty_events(carry.events.div_t.shape[0], dtype))
-            while True:
-                new, ps = run.chunk(start, k)
-                overflow, nd, nr, nb_over, cl_over = jax.device_get(
-                    (new.slot_overflow, new.events.n_div, new.events.n_rem, ps.nbrs.did_buffer_overflow,
-                     ps.contacts.overflow))
-                E = start.events.div_t.shape[0]
-                if overflow:
-                    # ×4 while small (each new capacity costs a compile), ×2 from 1,024 slots
-                    grow = lambda c: 4 * c if c < 1024 else 2 * c  # noqa: E731
-                    cap = grow(start.cells.capacity)
-                    while cap < int(np.sum(np.asarray(start.cells.alive))) * 2:
-                        cap = grow(cap)
-                    start = _grow_capacity(start, cap)
-                    start = dataclasses.replace(start, events=empty_events(max(E, cap), dtype))
-                    run.regrid(start)
-                    continue
-                if nd > E or nr > E:
-                    start = dataclasses.replace(start, events=empty_events(2 * max(nd, nr, E), dtype))
-                    continue
-                if nb_over:
-                    cells_over, pairs_over = NeighborGrid.overflows(ps.nbrs)
-                    if cells_over:
-                        run.cell_capacity = int(1.5 * run.cell_capacity)
-                    if pairs_over:
-                        run.pairs_per_slot *= 2
-                    run.allocate(start)
-                    continue
-                if cl_over:
-                    run.contacts_per_slot *= 2
-                    continue
-                break
-            if not _finite(new.cells, np.asarray(new.cells.alive)):
-                _locate_blowup(run, start, k, t0)
-            if new.n_failed is not None and int(new.n_failed) > int(start.n_failed):
-                raise StepTooLargeError(
-                    f"the adaptive scheme could not reach tol = {cfg.run.tol:g} R within "
-                    f"{run.opts.max_substeps} substeps of a step of dt = {dt:g} s between t = {t0:g} s "
-                    f"and {t0 + k * dt:g} s: reduce run.dt_s or loosen run.tol_R")
-            if float(new.max_move) > MAX_MOVE * R:
-                raise StepTooLargeError(
-                    f"a cell moved {float(new.max_move):.3g} μm in one step of dt = {dt:g} s between "
-                    f"t = {t0:g} s and {t0 + k * dt:g} s (more than {MAX_MOVE:g} R): the step is too large "
-                    "for the mechanics (or the cells overlap too much); reduce run.dt_s")
-            carry, run.nbrs = new, ps.nbrs
-            cells = _cells_dict(carry.cells)
-            last_cells = cells
+            carry = run.advance(carry, k)
+            cells = checkpoint.cells_dict(carry.cells)
             if writer:
-                div, rem = _events_dicts(carry.events)
-                writer.write_events(div, rem)
-                writer.write_frame(float(carry.t), cells, int(carry.n_removed), int(carry.n_divisions))
-                if (frame + 1 - frame0) % cfg.run.checkpoint_every == 0 or frame + 1 == n_frames:
-                    arrays, attrs = _checkpoint_arrays(carry, run)
-                    attrs["frame"] = writer.f["frames/t"].shape[0]
-                    writer.write_checkpoint(arrays, attrs)
-                writer.flush()
+                every = cfg.run.checkpoint_every
+                _write(writer, carry, cells, run, (frame + 1 - frame0) % every == 0 or frame + 1 == run.n_frames)
             if run.grid.outgrown(cells["r"][:, :2]):
                 run.regrid(carry)
-            s = summarize_cells(cells, R)
-            speed = (float(carry.t) - t_start) / 60.0 / max(1e-9, time.perf_counter() - wall0)
-            bar.set_postfix_str(f"{s['n_alive']} cells, {int(carry.n_removed)} removed, "
-                                f"vertical {100 * s['vertical_fraction']:.0f}%, {speed:.1f} sim-min/s")
-            bar.update(min(bar.total, round(float(carry.t) / 3600, 4)) - bar.n)  # no drift of rounding
-            written += 1
+            bar.show(carry, cells)
             if stop_after_frames is not None and written >= stop_after_frames:
                 break
     finally:
         bar.close()
         if writer:
             writer.close()
-    if last_cells is None:
-        last_cells = _cells_dict(carry.cells)
-    summary = summarize_cells(last_cells, R)
-    summary.update(t=float(carry.t), n_removed=int(carry.n_removed), n_divisions=int(carry.n_divisions),
-                   capacity=int(carry.cells.capacity))
-    if cfg.run.scheme == "adaptive":
-        summary.update(substeps=int(carry.n_substeps), failed_steps=int(carry.n_failed))
-    wall = time.perf_counter() - wall0
-    summary["wall_time_s"] = wall
-    return RunResult(path=str(out) if out else None, t=float(carry.t), cells=last_cells,
-                     summary=summary, wall_time=wall)
+    return _result(out, carry, cells, run, wall0)
 
 
 def resume(path, *, progress=True, t_end=None):

@@ -13,7 +13,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["CellState", "make_state"]
+__all__ = ["CellState", "make_state", "EMPTY_SLOT"]
+
+#: What an empty slot holds, field by field: zeros, a valid unit orientation (so no NaN can
+#: start there), not alive, no id, no parent.
+EMPTY_SLOT = {"r": 0.0, "n": (1.0, 0.0, 0.0), "l": 0.0, "alpha": 0.0, "alive": False, "id": -1,
+              "parent": -1, "t_birth": 0.0}
 
 
 @jax.tree_util.register_dataclass
@@ -47,6 +52,19 @@ class CellState:
 
     def replace(self, **changes) -> "CellState":
         return dataclasses.replace(self, **changes)
+
+    def with_capacity(self, capacity: int) -> "CellState":
+        """The same cells in ``capacity`` ≥ N slots, the new ones empty (`EMPTY_SLOT`)."""
+        pad = int(capacity) - self.capacity
+        if pad < 0:
+            raise ValueError(f"capacity = {capacity} is not allowed: must be >= {self.capacity} slots")
+
+        def padded(name):
+            x = getattr(self, name)
+            fill = jnp.broadcast_to(jnp.asarray(EMPTY_SLOT[name], x.dtype), (pad,) + x.shape[1:])
+            return jnp.concatenate([x, fill])
+
+        return CellState(**{f.name: padded(f.name) for f in dataclasses.fields(self)})
 
 
 def make_state(r, n, l, alpha, capacity: int | None = None, dtype=None) -> CellState:
@@ -82,20 +100,9 @@ def make_state(r, n, l, alpha, capacity: int | None = None, dtype=None) -> CellS
     capacity = M if capacity is None else int(capacity)
     if capacity < M:
         raise ValueError(f"capacity = {capacity} is not allowed: must be >= {M} cells")
-    pad = capacity - M
-
-    def padded(x, fill):
-        return np.concatenate([x, np.full((pad,) + x.shape[1:], fill, dtype=x.dtype)])
-
-    return CellState(
-        r=jnp.asarray(padded(r, 0.0), dtype=dtype),
-        # empty slots get a valid unit orientation, so no NaN can start there
-        n=jnp.asarray(np.concatenate([n / norm[:, None], np.tile([1.0, 0.0, 0.0], (pad, 1))]),
-                      dtype=dtype),
-        l=jnp.asarray(padded(l, 0.0), dtype=dtype),
-        alpha=jnp.asarray(padded(alpha, 0.0), dtype=dtype),
-        alive=jnp.asarray(padded(np.ones(M, bool), False)),
-        id=jnp.asarray(padded(np.arange(M, dtype=np.int32), -1)),
-        parent=jnp.asarray(np.full(capacity, -1, dtype=np.int32)),
-        t_birth=jnp.asarray(np.zeros(capacity), dtype=dtype),
-    )
+    founders = CellState(
+        r=jnp.asarray(r, dtype=dtype), n=jnp.asarray(n / norm[:, None], dtype=dtype),
+        l=jnp.asarray(l, dtype=dtype), alpha=jnp.asarray(alpha, dtype=dtype),
+        alive=jnp.ones(M, bool), id=jnp.arange(M, dtype=jnp.int32),
+        parent=jnp.full(M, -1, jnp.int32), t_birth=jnp.zeros(M, dtype=dtype))
+    return founders.with_capacity(capacity)

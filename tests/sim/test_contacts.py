@@ -21,14 +21,16 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from biofilm_jax.sim.bench import packed_colony
-from biofilm_jax.sim.colony import SimCarry, StepOptions, empty_events, mechanics_forces, simulate_dense
+from biofilm_jax.errors import Status
+from biofilm_jax.sim.colony import StepOptions, new_carry, simulate_dense
+from biofilm_jax.sim.schemes import mechanics_forces
+from biofilm_jax.sim.scenes import packed_colony
 from biofilm_jax.config import parse_config
 from biofilm_jax.physics.energy import all_pairs, generalized_forces
 from biofilm_jax.physics.geometry import closest_parameters
 from biofilm_jax.physics.mobility import friction_coefficients, friction_matrix, implicit_displacements, implicit_solve
 from biofilm_jax.params import default_params
-from biofilm_jax.sim.run import _Run
+from biofilm_jax.sim.run import Run
 from biofilm_jax.sim.state import make_state
 from biofilm_jax.physics.stiffness import contact_gn_blocks, packed_stiffness, surface_hessian_zn
 
@@ -146,16 +148,13 @@ def dividing_colony(n_cells=40):
     cap = 128
     state = make_state(r, n, l, float(p.alpha_mean), capacity=cap, dtype=jnp.float64)
     state = state.replace(alpha=jnp.where(state.alive, float(p.alpha_mean), 0.0))
-    carry = SimCarry(cells=state, t=jnp.asarray(0.0), next_id=jnp.int32(m), n_removed=jnp.int32(0),
-                     n_divisions=jnp.int32(0), slot_overflow=jnp.asarray(False), max_move=jnp.asarray(0.0),
-                     events=empty_events(cap, jnp.float64), h=jnp.asarray(2.0), n_substeps=jnp.int32(0),
-                     n_failed=jnp.int32(0))
+    carry = new_carry(state, h=2.0, next_id=m, event_size=cap)
     return cfg, carry
 
 
 def listed_and_dense(cfg, carry, n_steps):
     """The same chunk with the contact list (host driver) and with all pairs."""
-    run = _Run(cfg, jnp.float64, jax.random.PRNGKey(0))
+    run = Run(cfg, jnp.float64, jax.random.PRNGKey(0))
     run.regrid(carry)
     listed, ps = run.chunk(carry, n_steps)
     dense = jax.jit(simulate_dense, static_argnames=("n_steps", "opts"))(
@@ -192,7 +191,7 @@ def test_contact_list_run_follows_the_all_pairs_run_adaptive():
     cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, scheme="adaptive", tol=1e-3))
     n_steps = 40
     listed, ps, dense = listed_and_dense(cfg, carry, n_steps)
-    assert int(listed.n_substeps) > n_steps and int(listed.n_failed) == 0
+    assert int(listed.n_substeps) > n_steps and not int(listed.status) & Status.SUBSTEPS
     assert int(listed.n_substeps) == int(dense.n_substeps)
     assert int(listed.n_divisions) >= 1 and int(listed.n_removed) == 1
     alive = np.asarray(listed.cells.alive)

@@ -15,8 +15,10 @@ import pytest
 
 from biofilm_jax.config import parse_config
 from biofilm_jax.io import RunFile
-from biofilm_jax.sim.run import StepTooLargeError, initial_carry, resume, simulate
+from biofilm_jax.errors import NonFiniteStateError, Status, StepTooLargeError
+from biofilm_jax.sim.run import Run, initial_carry, resume, simulate
 from biofilm_jax.sim.colony import StepOptions, simulate_dense
+from biofilm_jax.sim.schemes import Adaptive
 
 
 def cfg_for(mode="quasi3d", **run):
@@ -149,18 +151,15 @@ def test_blowup_locator_names_time_quantity_and_cell():
     """A chunk that produces a non-finite state is replayed step by step: the error names
     the first bad step's time, the quantity and the cell by id (here a cell whose
     height is made NaN at t = 0 gives NaN positions at the first step, t = dt)."""
-    from biofilm_jax.sim.integrate import NonFiniteStateError
-    from biofilm_jax.sim.run import _Run, _locate_blowup
-
     cfg = cfg_for("full3d", capacity=8)
     cfg = dataclasses.replace(cfg, init=dataclasses.replace(cfg.init, n_cells=3, spacing=2.2))
     key = jax.random.PRNGKey(0)
     carry = initial_carry(cfg, jnp.float64, 8, key)
-    run = _Run(cfg, jnp.float64, key)
+    run = Run(cfg, jnp.float64, key)
     run.regrid(carry)
     bad = dataclasses.replace(carry, cells=carry.cells.replace(r=carry.cells.r.at[1, 2].set(jnp.nan)))
     with pytest.raises(NonFiniteStateError, match=r"non-finite r\S* = nan of cell id 1 at t = 2 s"):
-        _locate_blowup(run, bad, 5, 0.0)
+        run.locate_blowup(bad, 5)
 
 
 def few_cell_carry(dtype=jnp.float64, mode="full3d"):
@@ -229,19 +228,19 @@ def test_adaptive_scheme_meets_its_tolerance():
     p = cfg.params.astype(jnp.float64)
     run = jax.jit(simulate_dense, static_argnames=("n_steps", "opts"))
 
-    def final(scheme, dt, n, **kw):
+    def final(scheme, dt, n):
         c = dataclasses.replace(carry, h=jnp.asarray(dt, jnp.float64))
         return run(c, p, jnp.asarray(dt, jnp.float64), key, n_steps=n,
-                   opts=StepOptions(mode="quasi3d", scheme=scheme, **kw))
+                   opts=StepOptions(mode="quasi3d", scheme=scheme))
 
     a = final("semi_implicit", 0.01, 600)
     b = final("semi_implicit", 0.005, 1200)
     ref = 2.0 * b.cells.r - a.cells.r
-    ad = final("adaptive", 2.0, 3, tol=1e-4, max_substeps=1000)
+    ad = final(Adaptive(tol=1e-4, max_substeps=1000), 2.0, 3)
     live = np.asarray(carry.cells.alive)
     motion = np.abs(np.asarray(ref - carry.cells.r)[live]).max()
     assert motion > 0.01  # the cells did move (≈ 0.02 μm)
-    assert int(ad.n_failed) == 0
+    assert not int(ad.status) & Status.SUBSTEPS
     k = int(ad.n_substeps)
     assert 3 <= k < 1000
     err = np.abs(np.asarray(ad.cells.r - ref)[live]).max()

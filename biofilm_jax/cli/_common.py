@@ -1,0 +1,18 @@
+"""What several commands share (host side)."""
+
+from __future__ import annotations
+
+import os
+
+
+def compilation_cache():
+    """Persist compiled XLA programs between runs (a rerun skips most compile time)."""
+    import jax
+
+    path = os.environ.get("BIOFILM_JAX_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "biofilm_jax"))
+    try:
+        os.makedirs(path, exist_ok=True)
+        jax.config.update("jax_compilation_cache_dir", path)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    except Exception:  # a read-only home: just compile
+        pass

@@ -1,0 +1,28 @@
+"""``biofilm-jax bench``: speed of the colony step (prints figures; not a test)."""
+
+from __future__ import annotations
+
+import json
+
+
+def _cmd_bench(args) -> int:
+    from ..sim.bench import bench
+
+    rows = bench(sizes=[int(x) for x in args.sizes.split(",")], dtypes=args.dtypes.split(","),
+                 schemes=args.schemes.split(","), steps=args.steps, repeats=args.repeats, mode=args.mode)
+    if args.json:
+        print(json.dumps(rows, indent=2))
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("bench", help="benchmark the colony step (ms/step, cell-steps/s)")
+    p.add_argument("--sizes", default="100,1000,5000", help="colony sizes (cells)")
+    p.add_argument("--dtypes", default="float32,float64")
+    p.add_argument("--schemes", default="semi_implicit,euler")
+    p.add_argument("--steps", type=int, default=20, help="steps per timed chunk")
+    p.add_argument("--repeats", type=int, default=5, help="timed chunks (median reported)")
+    p.add_argument("--mode", default="quasi3d", choices=["quasi3d", "full3d"])
+    p.add_argument("--json", action="store_true", help="also print the rows as JSON")
+    p.set_defaults(func=_cmd_bench)
+

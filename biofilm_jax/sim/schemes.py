@@ -1,0 +1,249 @@
+"""Time-stepping schemes of the mechanics, as types (after diffrax's solvers).
+
+The mechanics of S14–S17 are overdamped: M(q) q̇ = f(q), with f the generalized
+forces of the energy S16 (``jax.grad``), M the friction of S15 and |n| = 1 kept by
+`mobility.advance_orientation`.  A scheme advances the cells' (r, n) over one step dt
+of the colony (growth and division are done by `colony.colony_step` after it):
+
+  `Euler`         explicit Euler, Δq = dt·q̇ — first order; stable only for dt below
+                  ~2× the fastest relaxation time (η0/(3E0) per cell on the surface:
+                  22.5 ms at η0 = 20 Pa·s, 2.3 s in quasi-3D).
+  `SemiImplicit`  block-Jacobi linearly implicit Euler, (M/dt + D) Δq = f, with D ≥ 0
+                  the per-cell stiffness blocks (`physics.stiffness`): the stiff per-cell
+                  modes (height, tilt, a cell against its own contacts) are implicit,
+                  so dt is set by accuracy, not by the fastest mode — first order.
+  `Adaptive`      error-controlled substeps of `SemiImplicit` by step doubling with
+                  Richardson extrapolation (second order), tolerance in units of R.
+
+Each is a frozen (hashable) dataclass — a static argument of the jitted step, so a
+change of scheme or tolerance recompiles — with ``order`` and one method,
+``advance(cells, ps, params, dt, h) -> Advance``.  Adding a scheme means adding one
+class here and its name to `SCHEMES`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, ClassVar, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from ..physics.energy import contact_energy, pair_closest
+from ..physics.mobility import advance_orientation, friction_coefficients, implicit_solve, velocities
+from ..physics.stiffness import contact_gn_sums, packed_stiffness, surface_forces_and_hessian
+from .contacts import centre_line_move
+from .state import CellState
+
+__all__ = ["Scheme", "Euler", "SemiImplicit", "Adaptive", "SCHEMES", "scheme_named", "Advance",
+           "mechanics_forces", "mechanics_step"]
+
+
+class Advance(NamedTuple):
+    """What a scheme returns for one colony step.
+
+    r, n: (N, 3) new centres (μm) and unit orientations; ps: the pair source, kept up
+    to date; move: (N,) the largest displacement of any point of each cell in the step
+    (μm, 0 for empty slots); h: the substep to try next (s; `Adaptive` only, else the
+    input); n_attempts: int32 substeps tried (accepted + rejected); failed: bool, the
+    tolerance was not reached within the allowed substeps.
+    """
+
+    r: Any
+    n: Any
+    ps: Any
+    move: Any
+    h: Any
+    n_attempts: Any
+    failed: Any
+
+
+def mechanics_forces(cells: CellState, pairs, params, stiffness: bool = True):
+    """Forces of S16 and (optionally) the implicit schemes' stiffness terms, in one pass.
+
+    The closest points of the listed pairs are found once (`energy.pair_closest`)
+    and serve both the contact forces (``jax.grad`` of `energy.contact_energy`)
+    and the Gauss–Newton blocks; the surface forces and their (z, n_z) Hessian
+    come from one forward-over-reverse pass (`stiffness.surface_forces_and_hessian`).
+    F, G equal `energy.generalized_forces` (tests).
+
+    Returns (F, G, S, surface) with F (N, 3) pN, G (N, 3) pN·μm; S (N, 3, 6) packed
+    contact blocks and surface = (h_zz, h_zn, h_nn), or None for both if not ``stiffness``.
+    """
+    r, n, l, alive = cells.r, cells.n, cells.l, cells.alive
+    closest = pair_closest(r, n, l, alive, pairs)
+    gr, gn = jax.grad(contact_energy, argnums=(0, 1))(r, n, l, alive, params, pairs, closest)
+    Fz, Gz, hzz, hzn, hnn = surface_forces_and_hessian(r, n, l, params)
+    F = (-gr).at[:, 2].add(jnp.where(alive, Fz, 0.0))
+    G = (-gn).at[:, 2].add(jnp.where(alive, Gz, 0.0))
+    if not stiffness:
+        return F, G, None, None
+    S = contact_gn_sums(r, n, l, alive, params, pairs, closest)
+    return F, G, S, (hzz, hzn, hnn)
+
+
+class _Terms(NamedTuple):
+    """What a step needs from the state: forces F, G, friction K, stiffness S and
+    surface blocks (None for `Euler`), and the |n| = 1 curvature kappa = max(n·G, 0)."""
+
+    F: Any
+    G: Any
+    K: Any
+    S: Any
+    surface: Any
+    kappa: Any
+
+
+def _terms(cells: CellState, pairs, params, stiffness: bool) -> _Terms:
+    F, G, S, surface = mechanics_forces(cells, pairs, params, stiffness=stiffness)
+    K = friction_coefficients(cells.r, cells.n, cells.l, params)
+    kappa = jnp.maximum(jnp.sum(cells.n * G, -1), 0.0)  # curvature of |n| = 1
+    return _Terms(F, G, K, S, surface, kappa)
+
+
+def _moved(cells: CellState, dr, dn):
+    """(r, n, move) after displacements (dr, dn) of the live cells."""
+    r, n, l, alive = cells.r, cells.n, cells.l, cells.alive
+    live = alive[:, None]
+    r = jnp.where(live, r + dr, r)
+    n = jnp.where(live, advance_orientation(n, dn, 1.0), n)
+    return r, n, jnp.where(alive, centre_line_move(dr, dn, l), 0.0)
+
+
+class Scheme:
+    """A time-stepping scheme of the mechanics (base class; see the module docstring)."""
+
+    name: ClassVar[str]
+    order: ClassVar[int]
+
+    def advance(self, cells: CellState, ps, params, dt, h) -> Advance:
+        """Advance the live cells over dt (s); ``ps`` supplies the pairs and is refreshed
+        (re-pruned when needed) before each force evaluation; h is the `Adaptive` substep."""
+        ps, pairs = ps.refresh(cells, params)
+        r, n, move = self.displace(cells, pairs, params, dt)
+        return Advance(r, n, ps, move, h, jnp.int32(1), jnp.asarray(False))
+
+    def displace(self, cells: CellState, pairs, params, dt):
+        """(r, n, move) after one step of dt on the given pairs."""
+        raise NotImplementedError
+
+
+@dataclasses.dataclass(frozen=True)
+class Euler(Scheme):
+    """Explicit Euler, Δq = dt·q̇(q) (S17 velocities); first order, conditionally stable."""
+
+    name: ClassVar[str] = "euler"
+    order: ClassVar[int] = 1
+
+    def displace(self, cells, pairs, params, dt):
+        t = _terms(cells, pairs, params, stiffness=False)
+        rdot, ndot = velocities(t.F, t.G, cells.n, t.K)
+        return _moved(cells, dt * rdot, dt * ndot)
+
+
+@dataclasses.dataclass(frozen=True)
+class SemiImplicit(Scheme):
+    """Block-Jacobi linearly implicit Euler, (M/dt + D) Δq = f; first order, stiff-capable."""
+
+    name: ClassVar[str] = "semi_implicit"
+    order: ClassVar[int] = 1
+
+    def displace(self, cells, pairs, params, dt):
+        return self.displace_with(cells, _terms(cells, pairs, params, stiffness=True), dt)
+
+    @staticmethod
+    def displace_with(cells, t: _Terms, dt):
+        """The step of dt from terms already evaluated at ``cells`` (shared by substeps)."""
+        dr, dn = implicit_solve(t.F, t.G, cells.n, t.K, packed_stiffness(t.S, t.surface, t.kappa), dt,
+                                cells.alive)
+        return _moved(cells, dr, dn)
+
+
+@dataclasses.dataclass(frozen=True)
+class Adaptive(Scheme):
+    """Error-controlled substeps of `SemiImplicit` (step doubling, Richardson); second order.
+
+    Each attempt of size h takes one semi-implicit step of h and two of h/2 (the h and
+    the first h/2 share one force/stiffness evaluation); their difference estimates the
+    local error of the (first-order) half-step result, err = max over cells of
+    |Δr| + (ℓ/2)|Δn|, in units of R.  If err ≤ tol the attempt is accepted with the
+    extrapolated, second-order value 2·q_{h/2} − q_h; the next h is 0.9 h √(tol/err)
+    (the error of the extrapolation is not what is controlled, so this is
+    conservative), clipped to [0.2h, 2h] and to what is left of dt.  The authors of the
+    seed used RKF45 with an absolute tolerance of 1e-4 R, held to the explicit
+    stability limit; here the stiff per-cell modes are implicit, so h follows the
+    accuracy.  The pair source is refreshed before every attempt.
+
+    Attributes:
+      tol: local error tolerance, in units of R.
+      max_substeps: attempts per colony step before giving up (then ``failed``).
+    """
+
+    tol: float = 1e-3
+    max_substeps: int = 1000
+    name: ClassVar[str] = "adaptive"
+    order: ClassVar[int] = 2
+
+    def advance(self, cells, ps, params, dt, h) -> Advance:
+        R, c0 = params.R, cells
+        implicit = SemiImplicit()
+
+        def cond(st):
+            r, n, ps, t_done, h, k, move = st
+            return (t_done < dt * (1 - 1e-9)) & (k < self.max_substeps)
+
+        def body(st):
+            r, n, ps, t_done, h, k, move = st
+            h = jnp.minimum(h, dt - t_done)
+            c = c0.replace(r=r, n=n)
+            ps, pairs = ps.refresh(c, params)
+            terms = _terms(c, pairs, params, stiffness=True)  # shared by h and h/2
+            r1, n1, _ = implicit.displace_with(c, terms, h)
+            rh, nh, _ = implicit.displace_with(c, terms, 0.5 * h)
+            r2, n2, _ = implicit.displace(c.replace(r=rh, n=nh), pairs, params, 0.5 * h)
+            err_cell = centre_line_move(r2 - r1, n2 - n1, c0.l)
+            err = jnp.max(jnp.where(c0.alive, err_cell, 0.0)) / R
+            ok = err <= self.tol
+            r_new = 2.0 * r2 - r1
+            n_new = 2.0 * n2 - n1
+            n_new = n_new / jnp.linalg.norm(n_new, axis=-1, keepdims=True)
+            step_move = jnp.where(ok & c0.alive, centre_line_move(r_new - r, n_new - n, c0.l), 0.0)
+            factor = jnp.clip(0.9 * jnp.sqrt(self.tol / jnp.maximum(err, 1e-30)), 0.2, 2.0)
+            r = jnp.where(ok, r_new, r)
+            n = jnp.where(ok, n_new, n)
+            t_done = jnp.where(ok, t_done + h, t_done)
+            return r, n, ps, t_done, h * factor, k + 1, move + step_move
+
+        zero = jnp.zeros((), c0.r.dtype)
+        r, n, ps, t_done, h, k, move = jax.lax.while_loop(
+            cond, body, (c0.r, c0.n, ps, zero, jnp.minimum(h, dt), jnp.int32(0), jnp.zeros_like(c0.l)))
+        return Advance(r, n, ps, move, h, k, t_done < dt * (1 - 1e-9))
+
+    def displace(self, cells, pairs, params, dt):
+        raise TypeError("Adaptive takes substeps of its own: call advance(), not displace()")
+
+
+#: The schemes by the name a config gives (`run.scheme`).
+SCHEMES = {cls.name: cls for cls in (SemiImplicit, Euler, Adaptive)}
+
+
+def scheme_named(name: str, **options) -> Scheme:
+    """The scheme object for a config's ``run.scheme`` name; ``options`` are its fields
+    (``tol``, ``max_substeps`` for "adaptive"; ignored by the others)."""
+    if name not in SCHEMES:
+        raise ValueError(f"scheme = {name!r} is not allowed: must be one of {sorted(SCHEMES)}")
+    cls = SCHEMES[name]
+    fields = {f.name for f in dataclasses.fields(cls)}
+    return cls(**{k: v for k, v in options.items() if k in fields})
+
+
+def mechanics_step(cells: CellState, pairs, params, dt, scheme: Scheme | str):
+    """Positions and orientations after one fixed step of `scheme` (`Euler` or
+    `SemiImplicit`, or their names) on the given pairs.
+
+    Returns (r, n, move) with move (N,) the largest displacement of any point
+    of each cell (μm; 0 for empty slots).
+    """
+    if isinstance(scheme, str):
+        scheme = scheme_named(scheme)
+    return scheme.displace(cells, pairs, params, dt)
