@@ -48,7 +48,7 @@ import jax
 import jax.numpy as jnp
 
 from ..physics.energy import gather_pairs
-from ..physics.geometry import closest_parameters
+from ..physics.geometry import closest_separation
 from .neighbors import box_positions
 
 __all__ = ["ContactList", "centre_line_move", "empty_contacts", "segment_distances", "prune", "needs_prune",
@@ -109,9 +109,8 @@ def segment_distances(r, n, l, alive, pairs):
 
     Args: r, n (N, 3); l (N,); alive (N,); pairs (2, M).
     """
-    valid, _, (ri, ni, li, rj, nj, lj) = gather_pairs(r, n, l, alive, pairs)
-    sig, tau = jax.vmap(closest_parameters)(ri, ni, li, rj, nj, lj)
-    d = (ri + (0.5 * li * sig)[:, None] * ni) - (rj + (0.5 * lj * tau)[:, None] * nj)
+    valid, _, geom = gather_pairs(r, n, l, alive, pairs)
+    d, _, _ = closest_separation(*geom)
     return jnp.where(valid, jnp.sqrt(jnp.sum(d * d, -1)), jnp.inf)
 
 
