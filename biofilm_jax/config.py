@@ -1,11 +1,14 @@
-"""Configuration files (TOML) → `Params`, with units checked at load time.
+"""Configuration files (TOML) → `Params` or a continuum config, units checked at load time.
 
+The one TOML/units parser of the package: every section of every config is read
+here (the model's ``[model]``, ``[params]``, ``[run]``, ``[init]``, and the
+continuum model's ``[continuum]``); the numerical code only takes numbers.
 Every dimensional key carries its unit in its name (``R_um``, ``t_double_min``,
-``eta1_Pa_s``, …); the loader converts once to μm, pN, s.  Bad input stops
-with a `ConfigError` whose one-line message names the key, the value and the
-allowed range.
+``eta1_Pa_s``, ``alpha_per_h``, …); the loader converts once to μm, pN, s.  Bad
+input stops with a `ConfigError` whose one-line message names the key, the value
+and the allowed range.
 
-Example (all keys optional; missing ones take the seed's defaults)::
+Example (all keys optional; missing ones take the seed's defaults, `biofilm_jax.params`)::
 
     [model]
     mode = "quasi3d"          # or "full3d"
@@ -20,35 +23,42 @@ Example (all keys optional; missing ones take the seed's defaults)::
     alpha_sd_rel = 0.2        # s.d. of α relative to ⟨α⟩
     eta1_Pa_s = 2e5
     eta0_Pa_s = 2000.0        # default: 20 (full3d) or 1e-2·η1 (quasi3d)
+
+The continuum config (`load_continuum_config`) is described at `parse_continuum_config`.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import os
 import tomllib
-from typing import Any, Mapping
+from typing import Any, Mapping, NamedTuple
 
+from .errors import ConfigError
 from .params import (
-    FULL3D_ETA0,
     MODES,
-    QUASI3D_ETA0_OVER_ETA1,
+    SEED_ALPHA_SD_REL,
+    SEED_DELTA0_OVER_R,
+    SEED_NU,
+    SEED_T_DOUBLE,
+    SEED_Y,
     Params,
     alpha_from_t_double,
-    seed_defaults,
+    default_eta0,
     delta0_from_sigma0,
     effective_modulus,
+    seed_defaults,
     sigma0_from_delta0,
 )
 
 __all__ = ["ConfigError", "ModelConfig", "RunConfig", "InitConfig", "load_config",
-           "parse_config", "validate_params", "config_to_dict", "config_from_dict"]
+           "parse_config", "validate_params", "config_to_dict", "config_from_dict",
+           "apply_overrides", "read_toml", "load_continuum_config", "parse_continuum_config"]
 
 
-class ConfigError(ValueError):
-    """A configuration value is unknown, lacks a unit, or is out of range."""
-
+# ----------------------------------------------------------------------------- units
 
 # quantity → (dimension, canonical unit for messages)
 _QUANTITIES = {
@@ -68,6 +78,104 @@ _UNITS = {
     "viscosity": {"Pa_s": 1.0, "mPa_s": 1e-3},
 }
 _DIMENSIONLESS = {"nu", "delta0_over_R", "alpha_sd_rel", "eta0_over_eta1"}
+_HOUR = _UNITS["time"]["h"]  # s
+
+
+def _split_unit(key: str):
+    """('R', 'um') for 'R_um'; (key, None) for dimensionless or unknown keys."""
+    if key in _DIMENSIONLESS:
+        return key, None
+    for q in sorted(_QUANTITIES, key=len, reverse=True):
+        if key == q:
+            return q, ""
+        if key.startswith(q + "_"):
+            return q, key[len(q) + 1:]
+    return None, None
+
+
+# ----------------------------------------------------------------------------- generic checks
+
+
+class _Wording(NamedTuple):
+    """How one family of sections words its errors (as they always have: tests pin them).
+
+    A bad value reads ``{where}.{key} = {value!r}{not_allowed}{rule}``; ``rules`` names
+    the generic rules (number, finite, integer, positive, nonnegative).
+    """
+
+    not_allowed: str
+    rules: Mapping[str, str]
+    no_file: str    # "{path}"
+    bad_toml: str   # "{path}", "{error}"
+
+
+_MODEL_WORDING = _Wording(
+    " is not allowed: ",
+    {"number": "must be a number", "finite": "must be finite", "integer": "must be an integer",
+     "positive": "must be > 0", "nonnegative": "must be >= 0"},
+    "{path}: no such config file", "{path}: not valid TOML: {error}")
+_CONTINUUM_WORDING = _Wording(
+    ": ",
+    {"number": "must be a finite number", "finite": "must be a finite number",
+     "integer": "must be an integer", "positive": "must be > 0", "nonnegative": "must be ≥ 0"},
+    "config file {path!r}: not found", "config file {path!r}: invalid TOML ({error})")
+
+
+def _bad(where, key, value, rule, wording=_MODEL_WORDING) -> ConfigError:
+    """The one-line error for ``where.key = value`` breaking ``rule`` (text)."""
+    return ConfigError(f"{where}.{key} = {value!r}{wording.not_allowed}{rule}")
+
+
+def _number(where, key, value, *, lower=None, whole=False, wording=_MODEL_WORDING) -> float:
+    """``value`` as a finite float (bools are not numbers), whole-valued if ``whole``,
+    > 0 if ``lower="positive"``, ≥ 0 if ``lower="nonnegative"``; else a `ConfigError`."""
+    rules = wording.rules
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise _bad(where, key, value, rules["number"], wording)
+    v = float(value)
+    if not math.isfinite(v):
+        raise _bad(where, key, value, rules["finite"], wording)
+    if whole and int(v) != v:
+        raise _bad(where, key, value, rules["integer"], wording)
+    if lower == "positive" and not v > 0 or lower == "nonnegative" and not v >= 0:
+        raise _bad(where, key, value, rules[lower], wording)
+    return v
+
+
+def _get_number(table, key, default, where, **checks) -> float:
+    """``table[key]`` checked by `_number` (``checks``), or ``default`` when absent
+    (None: the key is required)."""
+    if key not in table:
+        if default is None:
+            raise ConfigError(f"{where}.{key} is missing: a required number")
+        return default
+    return _number(where, key, table[key], **checks)
+
+
+def _choice(where, key, value, allowed, wording=_MODEL_WORDING):
+    """``value`` if it is one of ``allowed`` (strings), else a `ConfigError`."""
+    if value not in allowed:
+        raise _bad(where, key, value, f"must be one of {', '.join(allowed)}", wording)
+    return value
+
+
+def _first_unknown(keys, allowed):
+    """The first of ``keys`` not in ``allowed``, or None."""
+    return next((k for k in keys if k not in allowed), None)
+
+
+def read_toml(path, wording: _Wording = _MODEL_WORDING) -> dict:
+    """The raw dict of a TOML file, with a one-line `ConfigError` on failure."""
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise ConfigError(wording.no_file.format(path=str(path))) from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(wording.bad_toml.format(path=str(path), error=e)) from None
+
+
+# ----------------------------------------------------------------------------- [run], [init]
 
 SCHEMES = ("semi_implicit", "euler", "adaptive")
 
@@ -140,9 +248,25 @@ _RUN_KEYS = {  # key → (field, factor, kind)
     "scheme": ("scheme", None, SCHEMES), "dtype": ("dtype", None, ("float64", "float32")),
 }
 _INIT_KEYS = {"n_cells": ("n_cells", 1, "posint"), "spacing_um": ("spacing", 1.0, "pos")}
+_REAL_KINDS = {"pos": "positive", "nonneg": "nonnegative"}
+
+
+def _table_value(where, key, value, factor, kind):
+    """One [run]/[init] value: a choice (tuple kind), an integer (TOML int), or a number
+    with its range, times ``factor`` (to s, μm)."""
+    if isinstance(kind, tuple):
+        return _choice(where, key, value, kind)
+    if kind in ("int", "posint", "nonnegint"):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise _bad(where, key, value, "must be an integer")
+        if kind == "posint" and value < 1 or kind == "nonnegint" and value < 0:
+            raise _bad(where, key, value, f"must be >= {1 if kind == 'posint' else 0}")
+        return value
+    return _number(where, key, value, lower=_REAL_KINDS[kind]) * factor
 
 
 def _parse_table(table, keys, cls, where):
+    """A [run]/[init] table → ``cls``; ``keys``: key → (field, factor, kind)."""
     vals = {}
     for key, value in table.items():
         if key not in keys:
@@ -151,27 +275,14 @@ def _parse_table(table, keys, cls, where):
                 raise ConfigError(f"{where}.{key} = {value!r} has no unit: write one of {', '.join(with_unit)}")
             raise ConfigError(f"{where}.{key}: unknown key; allowed keys: {', '.join(sorted(keys))}")
         field, factor, kind = keys[key]
-        if isinstance(kind, tuple):
-            if value not in kind:
-                raise ConfigError(f"{where}.{key} = {value!r} is not allowed: must be one of {', '.join(kind)}")
-            v = value
-        elif kind in ("int", "posint", "nonnegint"):
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise ConfigError(f"{where}.{key} = {value!r} is not allowed: must be an integer")
-            if kind == "posint" and value < 1 or kind == "nonnegint" and value < 0:
-                raise ConfigError(f"{where}.{key} = {value!r} is not allowed: must be >= {1 if kind == 'posint' else 0}")
-            v = value
-        else:
-            v = _number(where, key, value)
-            if kind == "nonneg" and not v >= 0:
-                raise ConfigError(f"{where}.{key} = {value!r} is not allowed: must be >= 0")
-            if kind == "pos" and not v > 0:
-                raise ConfigError(f"{where}.{key} = {value!r} is not allowed: must be > 0")
-            v *= factor
+        v = _table_value(where, key, value, factor, kind)
         if field in vals:
             raise ConfigError(f"{where}.{key} = {value!r}: {field} is given twice")
         vals[field] = v
     return cls(**vals)
+
+
+# ----------------------------------------------------------------------------- [params]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -185,30 +296,30 @@ class ModelConfig:
     source: str = "<defaults>"
 
 
-def _split_unit(key: str):
-    """('R', 'um') for 'R_um'; (key, None) for dimensionless or unknown keys."""
-    if key in _DIMENSIONLESS:
-        return key, None
-    for q in sorted(_QUANTITIES, key=len, reverse=True):
-        if key == q:
-            return q, ""
-        if key.startswith(q + "_"):
-            return q, key[len(q) + 1:]
-    return None, None
+# groups of keys that each give the same parameter (at most one of each group)
+_EXCLUSIVE = (("E0", "Y"), ("E0", "nu"), ("Sigma0", "delta0", "delta0_over_R"),
+              ("t_double", "alpha_mean"), ("alpha_sd", "alpha_sd_rel"),
+              ("eta0", "eta0_over_eta1"))
 
 
-def _number(where, key, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"{where}.{key} = {value!r} is not allowed: must be a number")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ConfigError(f"{where}.{key} = {value!r} is not allowed: must be finite")
-    return v
+def _unit_factor(where, key, value, q, unit) -> float:
+    """Factor from ``unit`` (as written in ``key``) to the canonical unit of quantity q."""
+    if unit == "":
+        units = ", ".join(f"{q}_{u}" for u in _UNITS[_QUANTITIES[q]])
+        raise ConfigError(f"{where}.{key} = {value!r} has no unit: write one of {units}")
+    table_u = _UNITS[_QUANTITIES[q]]
+    if unit not in table_u:
+        raise ConfigError(
+            f"{where}.{key} = {value!r}: unknown unit {unit!r} for {q}; "
+            f"allowed: {', '.join(table_u)}"
+        )
+    return table_u[unit]
 
 
-def _parse_params(table: Mapping[str, Any], mode: str, where: str) -> Params:
+def _read_quantities(table: Mapping[str, Any], where: str):
+    """[params] keys → (values in μm, pN, s by quantity, the key as written by quantity)."""
     vals: dict[str, float] = {}
-    given: dict[str, str] = {}  # quantity → key as written
+    given: dict[str, str] = {}
     for key, value in table.items():
         q, unit = _split_unit(key)
         if q is None:
@@ -218,55 +329,45 @@ def _parse_params(table: Mapping[str, Any], mode: str, where: str) -> Params:
             )
             raise ConfigError(f"{where}.{key}: unknown key; allowed keys: {', '.join(allowed)}")
         v = _number(where, key, value)
-        if unit == "":
-            units = ", ".join(f"{q}_{u}" for u in _UNITS[_QUANTITIES[q]])
-            raise ConfigError(f"{where}.{key} = {value!r} has no unit: write one of {units}")
         if unit is not None:
-            table_u = _UNITS[_QUANTITIES[q]]
-            if unit not in table_u:
-                raise ConfigError(
-                    f"{where}.{key} = {value!r}: unknown unit {unit!r} for {q}; "
-                    f"allowed: {', '.join(table_u)}"
-                )
-            v *= table_u[unit]
+            v *= _unit_factor(where, key, value, q, unit)
         if q in given:
             raise ConfigError(f"{where}.{key} = {value!r}: {q} is already given as {given[q]}")
         given[q] = key
         vals[q] = v
-
-    def exclusive(*names):
+    for names in _EXCLUSIVE:
         present = [given[n] for n in names if n in given]
         if len(present) > 1:
             raise ConfigError(f"{where}: give only one of {', '.join(present)}")
+    return vals, given
 
-    exclusive("E0", "Y")
-    exclusive("E0", "nu")
-    exclusive("Sigma0", "delta0", "delta0_over_R")
-    exclusive("t_double", "alpha_mean")
-    exclusive("alpha_sd", "alpha_sd_rel")
-    exclusive("eta0", "eta0_over_eta1")
 
-    def positive(q, v, unit):
-        if not v > 0:
-            raise ConfigError(f"{where}.{given.get(q, q)} = {v:g} is not allowed: must be > 0 {unit}")
+def _positive(where, given, q, v, unit):
+    """A resolved quantity must be > 0 (the message names the key as written)."""
+    if not v > 0:
+        raise ConfigError(f"{where}.{given.get(q, q)} = {v:g} is not allowed: must be > 0 {unit}")
 
-    d = seed_defaults(mode)
-    R = vals.get("R", d["R"])
-    positive("R", R, "μm")
-    l0 = vals.get("l0", d["l0"])
-    positive("l0", l0, "μm")
+
+def _moduli(vals, given, where):
+    """(E0, E_surface) in Pa: E0 given, or Y/(2 − 2ν²) (seed's Y, ν by default); E_surface
+    defaults to E0."""
     if "E0" in vals:
         E0 = vals["E0"]
-        positive("E0", E0, "Pa")
+        _positive(where, given, "E0", E0, "Pa")
     else:
-        Y = vals.get("Y", 450.0)
-        positive("Y", Y, "Pa")
-        nu = vals.get("nu", 0.49)
+        Y = vals.get("Y", SEED_Y)
+        _positive(where, given, "Y", Y, "Pa")
+        nu = vals.get("nu", SEED_NU)
         if not -1.0 < nu <= 0.5:
             raise ConfigError(f"{where}.nu = {nu:g} is not allowed: must be in (-1, 0.5]")
         E0 = effective_modulus(Y, nu)
     E_s = vals.get("E_surface", E0)
-    positive("E_surface", E_s, "Pa")
+    _positive(where, given, "E_surface", E_s, "Pa")
+    return E0, E_s
+
+
+def _adhesion(vals, given, where, R, E_s) -> float:
+    """Σ0 in pN/μm: given, or from δ0 (μm, or δ0/R; seed's δ0/R by default) through S13."""
     if "Sigma0" in vals:
         Sigma0 = vals["Sigma0"]
         if Sigma0 < 0:
@@ -277,46 +378,71 @@ def _parse_params(table: Mapping[str, Any], mode: str, where: str) -> Params:
                 f"{where}.{given['Sigma0']} = {Sigma0:g} is not allowed: it gives δ0 = {delta0:g} μm "
                 f">= R = {R:g} μm; must be < {float(sigma0_from_delta0(R, R, E_s)):g} pN/μm"
             )
+        return Sigma0
+    if "delta0" in vals:
+        delta0, key = vals["delta0"], given["delta0"]
+    elif "delta0_over_R" in vals:
+        delta0, key = vals["delta0_over_R"] * R, "delta0_over_R"
     else:
-        if "delta0" in vals:
-            delta0, key = vals["delta0"], given["delta0"]
-        elif "delta0_over_R" in vals:
-            delta0, key = vals["delta0_over_R"] * R, "delta0_over_R"
-        else:
-            delta0, key = 0.04 * R, None
-        if not 0 <= delta0 < R:
-            shown = vals.get("delta0_over_R", delta0)
-            rng = "[0, 1)" if key == "delta0_over_R" else f"[0, R) = [0, {R:g}) μm"
-            raise ConfigError(f"{where}.{key} = {shown:g} is not allowed: must be in {rng}")
-        Sigma0 = float(sigma0_from_delta0(delta0, R, E_s))
+        delta0, key = SEED_DELTA0_OVER_R * R, None
+    if not 0 <= delta0 < R:
+        shown = vals.get("delta0_over_R", delta0)
+        rng = "[0, 1)" if key == "delta0_over_R" else f"[0, R) = [0, {R:g}) μm"
+        raise ConfigError(f"{where}.{key} = {shown:g} is not allowed: must be in {rng}")
+    return float(sigma0_from_delta0(delta0, R, E_s))
+
+
+def _growth(vals, given, table, where, R, l0):
+    """(⟨α⟩, s.d. of α) in 1/s: ⟨α⟩ given or from t_double through S5 (seed's 35 min by
+    default); s.d. given or relative to ⟨α⟩ (seed's 0.2 by default)."""
     if "alpha_mean" in vals:
         alpha = vals["alpha_mean"]
-        positive("alpha_mean", alpha, "1/s")
+        _positive(where, given, "alpha_mean", alpha, "1/s")
     else:
-        t_double = vals.get("t_double", 35.0 * 60.0)
-        positive("t_double", t_double, "s")
+        t_double = vals.get("t_double", SEED_T_DOUBLE)
+        _positive(where, given, "t_double", t_double, "s")
         alpha = float(alpha_from_t_double(t_double, R, l0))
     if "alpha_sd" in vals:
         alpha_sd = vals["alpha_sd"]
     else:
-        alpha_sd = vals.get("alpha_sd_rel", 0.2) * alpha
+        alpha_sd = vals.get("alpha_sd_rel", SEED_ALPHA_SD_REL) * alpha
     if alpha_sd < 0:
         k = given.get("alpha_sd", "alpha_sd_rel")
         raise ConfigError(f"{where}.{k} = {table[k]!r} is not allowed: must be >= 0")
-    eta1 = vals.get("eta1", d["eta1"])
-    positive("eta1", eta1, "Pa·s")
+    return alpha, alpha_sd
+
+
+def _viscosities(vals, given, table, where, mode, eta1_default):
+    """(η0, η1) in Pa·s: η0 given, relative to η1, or the mode's default (`default_eta0`)."""
+    eta1 = vals.get("eta1", eta1_default)
+    _positive(where, given, "eta1", eta1, "Pa·s")
     if "eta0" in vals:
         eta0 = vals["eta0"]
     elif "eta0_over_eta1" in vals:
         eta0 = vals["eta0_over_eta1"] * eta1
     else:
-        eta0 = FULL3D_ETA0 if mode == "full3d" else QUASI3D_ETA0_OVER_ETA1 * eta1
+        eta0 = default_eta0(mode, eta1)
     if not eta0 > 0:
         k = given.get("eta0", "eta0_over_eta1")
         raise ConfigError(f"{where}.{k} = {table[k]!r} is not allowed: must be > 0")
-    p = Params(R=R, l0=l0, E0=E0, E_surface=E_s, Sigma0=Sigma0, eta0=eta0, eta1=eta1,
-               alpha_mean=alpha, alpha_sd=alpha_sd)
-    return p
+    return eta0, eta1
+
+
+def _parse_params(table: Mapping[str, Any], mode: str, where: str) -> Params:
+    """The [params] table → `Params` (μm, pN, s); keys a table leaves out take the
+    seed's values (`biofilm_jax.params`)."""
+    vals, given = _read_quantities(table, where)
+    d = seed_defaults(mode)
+    R = vals.get("R", d["R"])
+    _positive(where, given, "R", R, "μm")
+    l0 = vals.get("l0", d["l0"])
+    _positive(where, given, "l0", l0, "μm")
+    E0, E_s = _moduli(vals, given, where)
+    Sigma0 = _adhesion(vals, given, where, R, E_s)
+    alpha, alpha_sd = _growth(vals, given, table, where, R, l0)
+    eta0, eta1 = _viscosities(vals, given, table, where, mode, d["eta1"])
+    return Params(R=R, l0=l0, E0=E0, E_surface=E_s, Sigma0=Sigma0, eta0=eta0, eta1=eta1,
+                  alpha_mean=alpha, alpha_sd=alpha_sd)
 
 
 def validate_params(p: Params) -> None:
@@ -334,6 +460,9 @@ def validate_params(p: Params) -> None:
         )
 
 
+# ----------------------------------------------------------------------------- model configs
+
+
 def parse_config(data: Mapping[str, Any], source: str = "<dict>") -> ModelConfig:
     """Resolve a configuration given as a nested dict (e.g. parsed TOML)."""
     known = {"model", "params", "run", "init"}
@@ -343,12 +472,9 @@ def parse_config(data: Mapping[str, Any], source: str = "<dict>") -> ModelConfig
         if not isinstance(val, Mapping):
             raise ConfigError(f"{source}: {sec} = {val!r} must be a table [{sec}]")
     model = dict(data.get("model", {}))
-    mode = model.pop("mode", "quasi3d")
-    if mode not in MODES:
-        raise ConfigError(f"model.mode = {mode!r} is not allowed: must be one of {', '.join(MODES)}")
+    mode = _choice("model", "mode", model.pop("mode", "quasi3d"), MODES)
     if model:
-        k = next(iter(model))
-        raise ConfigError(f"model.{k}: unknown key; allowed keys: mode")
+        raise ConfigError(f"model.{next(iter(model))}: unknown key; allowed keys: mode")
     params = _parse_params(data.get("params", {}), mode, "params")
     run = _parse_table(data.get("run", {}), _RUN_KEYS, RunConfig, "run")
     if run.frame_interval < run.dt:
@@ -388,17 +514,6 @@ def apply_overrides(data: dict, overrides) -> dict:
     return out
 
 
-def read_toml(path) -> dict:
-    """The raw dict of a TOML file, with a one-line `ConfigError` on failure."""
-    try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such config file") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path}: not valid TOML: {e}") from None
-
-
 def load_config(path: str | os.PathLike | None = None, overrides=None) -> ModelConfig:
     """Load a TOML configuration file (None: the seed's defaults, quasi-3D).
 
@@ -406,3 +521,177 @@ def load_config(path: str | os.PathLike | None = None, overrides=None) -> ModelC
     """
     data = {} if path is None else read_toml(path)
     return parse_config(apply_overrides(data, overrides), "<defaults>" if path is None else str(path))
+
+
+# ----------------------------------------------------------------------------- [continuum]
+
+# [continuum] physical keys → default (None: required); nondimensional or with units
+_CONT_ND_PHYS = {"alpha": 1.0, "beta": None, "xi": None, "lambda": 1.0, "eta": 1.0,
+                 "rho0": 1.0, "rho_t": None}
+_CONT_DIM_PHYS = {"alpha_per_h": None, "beta_per_h": None, "xi": None,
+                  "lambda_pN_per_um": None, "eta_Pa_s": None, "drag_length_um": 1.0,
+                  "rho0": 1.0, "rho_t": None}
+_CONT_MODEL_KEYS = {"drag", "vertical_transport", "geometry", "units"}
+_CONT_ND_NUM = {"dx", "t_final", "cfl", "initial_radius", "initial_density", "length",
+                "n_frames", "solver", "switch_width"}
+_CONT_DIM_NUM = {"dx_um", "t_final_h", "cfl", "initial_radius_um", "initial_density",
+                 "length_um", "n_frames", "solver", "switch_width"}
+_CONT = "continuum"
+_CONT_NUM = "continuum.numerics"
+
+
+@contextlib.contextmanager
+def _continuum_errors():
+    """Raise the generic checks' `ConfigError` as the continuum's `ContinuumConfigError`
+    (a subclass of it)."""
+    from .models.continuum import ContinuumConfigError
+
+    try:
+        yield
+    except ContinuumConfigError:
+        raise
+    except ConfigError as e:
+        raise ContinuumConfigError(str(e)) from None
+
+
+def _continuum_tables(doc: Mapping[str, Any]):
+    """(the [continuum] table without numerics, the [continuum.numerics] table, units);
+    unknown tables and keys are rejected here."""
+    if "continuum" not in doc or not isinstance(doc["continuum"], Mapping):
+        raise ConfigError("continuum: missing [continuum] table")
+    extra = _first_unknown(sorted(doc), {"continuum"})
+    if extra is not None:
+        raise ConfigError(f"{extra}: unknown top-level table (allowed: [continuum])")
+    t = dict(doc["continuum"])
+    num_t = t.pop("numerics", {})
+    if not isinstance(num_t, Mapping):
+        raise _bad(_CONT, "numerics", num_t, "must be a table", _CONTINUUM_WORDING)
+    units = t.get("units", "nondimensional")
+    if units not in ("nondimensional", "dimensional"):
+        raise _bad(_CONT, "units", units, "must be 'nondimensional' or 'dimensional'",
+                   _CONTINUUM_WORDING)
+    dim = units == "dimensional"
+    allowed = set(_CONT_DIM_PHYS if dim else _CONT_ND_PHYS) | _CONT_MODEL_KEYS
+    k = _first_unknown(t, allowed)
+    if k is not None:
+        raise ConfigError(f"continuum.{k}: unknown key for units = '{units}' (allowed: "
+                          f"{', '.join(sorted(allowed))})")
+    num_keys = _CONT_DIM_NUM if dim else _CONT_ND_NUM
+    k = _first_unknown(num_t, num_keys)
+    if k is not None:
+        raise ConfigError(
+            f"continuum.numerics.{k}: unknown key (allowed: {', '.join(sorted(num_keys))})")
+    return t, num_t, units
+
+
+def _continuum_physics(t, dim: bool) -> dict:
+    """The physical numbers as written (each > 0; ξ ≤ 1, ρ̃t > ρ̃0)."""
+    phys = _CONT_DIM_PHYS if dim else _CONT_ND_PHYS
+    vals = {k: _get_number(t, k, d, _CONT, lower="positive", wording=_CONTINUUM_WORDING)
+            for k, d in phys.items()}
+    if not vals["xi"] <= 1.0:
+        raise _bad(_CONT, "xi", vals["xi"], "must be in (0, 1] (vertical/horizontal footprint)",
+                   _CONTINUUM_WORDING)
+    if not vals["rho_t"] > vals["rho0"]:
+        raise _bad(_CONT, "rho_t", vals["rho_t"], f"must be > rho0 = {vals['rho0']}",
+                   _CONTINUUM_WORDING)
+    return vals
+
+
+def _continuum_model(t, C):
+    """drag (default "total" with vertical transport, else "horizontal"), vertical
+    transport, geometry → `ContinuumModel`."""
+    vt = t.get("vertical_transport", False)
+    drag = _choice(_CONT, "drag", t.get("drag", "total" if vt else "horizontal"), C.DRAG_LAWS,
+                   _CONTINUUM_WORDING)
+    if not isinstance(vt, bool):
+        raise _bad(_CONT, "vertical_transport", vt, "must be true or false", _CONTINUUM_WORDING)
+    geometry = _choice(_CONT, "geometry", t.get("geometry", "planar"), C.GEOMETRIES,
+                       _CONTINUUM_WORDING)
+    return C.ContinuumModel(drag=drag, vertical_transport=vt, geometry=geometry)
+
+
+def _continuum_rates(vals, dim: bool):
+    """(α, β, λ, η) in the internal units: as written (nondimensional), or 1/s, pN/μm and
+    η₂D = η/ℓ_η in pN·s/μm³ (1 Pa = 1 pN/μm²)."""
+    if not dim:
+        return vals["alpha"], vals["beta"], vals["lambda"], vals["eta"]
+    return (vals["alpha_per_h"] / _HOUR, vals["beta_per_h"] / _HOUR, vals["lambda_pN_per_um"],
+            vals["eta_Pa_s"] / vals["drag_length_um"])
+
+
+def _continuum_numerics(num_t, vals, eps, dim: bool, alpha, ell, C):
+    """[continuum.numerics] → `Numerics` in internal units (dimensional keys in μm and h;
+    defaults from `Numerics`, scaled by ℓ = √(D/α), 1/α and ρ̃0)."""
+    N, w, wd = C.Numerics, _CONT_NUM, _CONTINUUM_WORDING
+    cfl = _get_number(num_t, "cfl", N.cfl, w, lower="positive", wording=wd)
+    if cfl > 1.0:
+        raise _bad(w, "cfl", cfl, "must be in (0, 1]", wd)
+    n_frames = int(_get_number(num_t, "n_frames", N.n_frames, w, lower="positive", whole=True,
+                               wording=wd))
+    if n_frames < 9:
+        raise _bad(w, "n_frames", n_frames, "must be ≥ 9", wd)
+    solver = _choice(w, "solver", num_t.get("solver", N.solver), C.SOLVERS, wd)
+    if solver == "tsit5" and eps <= 0:
+        raise _bad(w, "solver", solver, "needs numerics.switch_width > 0 "
+                   "(adaptive steps need a Lipschitz switch)", wd)
+    dens = _get_number(num_t, "initial_density", N.initial_density * vals["rho0"], w,
+                       lower="positive", wording=wd)
+    um, h, hour, ell = ("_um", "_h", _HOUR, ell) if dim else ("", "", 1.0, 1.0)
+    numerics = N(
+        dx=_get_number(num_t, "dx" + um, N.dx * ell, w, lower="positive", wording=wd),
+        t_final=_get_number(num_t, "t_final" + h, N.t_final / alpha / hour, w,
+                            lower="positive", wording=wd) * hour,
+        cfl=cfl,
+        initial_radius=_get_number(num_t, "initial_radius" + um, N.initial_radius * ell, w,
+                                   lower="positive", wording=wd),
+        initial_density=dens,
+        length=_get_number(num_t, "length" + um, 0.0, w, lower="nonnegative",
+                           wording=wd) or None,
+        n_frames=n_frames, solver=solver)
+    if numerics.initial_radius < numerics.dx:
+        raise _bad(w, "initial_radius", numerics.initial_radius, f"must be ≥ dx = {numerics.dx}",
+                   wd)
+    return numerics
+
+
+def parse_continuum_config(doc: Mapping[str, Any], source: str = "<dict>"):
+    """Validate a parsed TOML document (with a ``[continuum]`` table) →
+    `biofilm_jax.models.continuum.ContinuumConfig`.
+
+    Nondimensional keys: alpha, beta, xi, lambda, eta, rho0, rho_t (α = λ = η = 1 and
+    ρ̃0 = 1 by default). Dimensional keys (``units = "dimensional"``): alpha_per_h,
+    beta_per_h, lambda_pN_per_um, eta_Pa_s, drag_length_um (default 1), xi, rho0, rho_t;
+    converted once to μm, pN, s. Model keys: drag, vertical_transport, geometry. A
+    ``[continuum.numerics]`` table holds dx, t_final, cfl, initial_radius,
+    initial_density, length, n_frames, solver, switch_width (dimensional: dx_um,
+    t_final_h, initial_radius_um, length_um). Raises `ContinuumConfigError` (one line).
+    """
+    from .models import continuum as C  # here, so that `import biofilm_jax` skips diffrax
+
+    with _continuum_errors():
+        t, num_t, units = _continuum_tables(doc)
+        dim = units == "dimensional"
+        vals = _continuum_physics(t, dim)
+        model = _continuum_model(t, C)
+        eps = _get_number(num_t, "switch_width", C.default_switch_width(vals["rho0"], vals["rho_t"]),
+                          _CONT_NUM, lower="nonnegative", wording=_CONTINUUM_WORDING)
+        alpha, beta, lam, eta = _continuum_rates(vals, dim)
+        ell = math.sqrt(lam / eta / alpha)
+        numerics = _continuum_numerics(num_t, vals, eps, dim, alpha, ell, C)
+    params = C.make_params(alpha, beta, vals["xi"], lam, eta, vals["rho0"], vals["rho_t"], eps)
+    inputs = dict(vals, units=units, drag=model.drag,
+                  vertical_transport=model.vertical_transport, geometry=model.geometry,
+                  switch_width=eps)
+    out_units = (dict(length_unit="μm", time_unit="s", speed_unit="μm/h", speed_to_output=_HOUR)
+                 if dim else {})
+    return C.ContinuumConfig(params=params, model=model, numerics=numerics, units=units,
+                             inputs=inputs, source=source, **out_units)
+
+
+def load_continuum_config(path):
+    """Read a TOML file → `biofilm_jax.models.continuum.ContinuumConfig` (see
+    `parse_continuum_config`); a missing or invalid file is a `ContinuumConfigError`."""
+    with _continuum_errors():
+        doc = read_toml(path, _CONTINUUM_WORDING)
+    return parse_continuum_config(doc, source=str(path))

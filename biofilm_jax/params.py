@@ -32,6 +32,15 @@ __all__ = [
     "MODES",
     "QUASI3D_ETA0_OVER_ETA1",
     "FULL3D_ETA0",
+    "default_eta0",
+    "SEED_R",
+    "SEED_L0",
+    "SEED_Y",
+    "SEED_NU",
+    "SEED_DELTA0_OVER_R",
+    "SEED_T_DOUBLE",
+    "SEED_ALPHA_SD_REL",
+    "SEED_ETA1",
 ]
 
 #: Simulation modes: quasi-3D removes cells that leave the surface, full 3D keeps all.
@@ -40,6 +49,25 @@ MODES = ("quasi3d", "full3d")
 QUASI3D_ETA0_OVER_ETA1 = 1e-2
 #: Ambient (biofilm) viscosity of the full 3D model, Pa·s (seed, "Choice of parameters").
 FULL3D_ETA0 = 20.0
+
+# The seed's values ("Choice of parameters"); `seed_defaults` and the config loader
+# (for keys a config leaves out) read them from here and nowhere else.
+#: Cell radius R, μm.
+SEED_R = 0.8
+#: Newborn cylinder length ℓ0, μm.
+SEED_L0 = 1.0
+#: Young's modulus Y of a cell, Pa (E0 = Y/(2 − 2ν²)).
+SEED_Y = 450.0
+#: Poisson ratio ν of a cell.
+SEED_NU = 0.49
+#: Rest penetration δ0 of a horizontal cell, in units of R (gives Σ0 through S13).
+SEED_DELTA0_OVER_R = 0.04
+#: Doubling time at the mean growth rate, s (35 min; gives ⟨α⟩ through S5).
+SEED_T_DOUBLE = 35.0 * 60.0
+#: Standard deviation of α at birth, relative to ⟨α⟩.
+SEED_ALPHA_SD_REL = 0.2
+#: Surface drag coefficient η1, Pa·s (S15).
+SEED_ETA1 = 2.0e5
 
 
 def effective_modulus(Y, nu):
@@ -151,22 +179,27 @@ def seed_defaults(mode: str = "quasi3d") -> dict:
     """The seed's parameters as plain floats (μm, pN, s); see `default_params`."""
     if mode not in MODES:
         raise ValueError(f"mode = {mode!r} is not allowed: must be one of {MODES}")
-    R, l0 = 0.8, 1.0
-    E0 = effective_modulus(450.0, 0.49)
-    eta1 = 2.0e5
-    eta0 = FULL3D_ETA0 if mode == "full3d" else QUASI3D_ETA0_OVER_ETA1 * eta1
-    alpha = math.log(_division_ratio(R, l0)) / (35.0 * 60.0)
+    R, l0 = SEED_R, SEED_L0
+    E0 = effective_modulus(SEED_Y, SEED_NU)
+    eta1 = SEED_ETA1
+    alpha = alpha_from_t_double(SEED_T_DOUBLE, R, l0)
     return dict(
         R=R,
         l0=l0,
         E0=E0,
         E_surface=E0,
-        Sigma0=sigma0_from_delta0(0.04 * R, R, E0),
-        eta0=eta0,
+        Sigma0=sigma0_from_delta0(SEED_DELTA0_OVER_R * R, R, E0),
+        eta0=default_eta0(mode, eta1),
         eta1=eta1,
         alpha_mean=alpha,
-        alpha_sd=0.2 * alpha,
+        alpha_sd=SEED_ALPHA_SD_REL * alpha,
     )
+
+
+def default_eta0(mode: str, eta1):
+    """Ambient viscosity η0 (Pa·s) a mode implies: `FULL3D_ETA0` in full 3D, or
+    `QUASI3D_ETA0_OVER_ETA1`·η1 in quasi-3D (seed, "Choice of parameters")."""
+    return FULL3D_ETA0 if mode == "full3d" else QUASI3D_ETA0_OVER_ETA1 * eta1
 
 
 def default_params(mode: str = "quasi3d", dtype=None) -> Params:

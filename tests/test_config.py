@@ -1,4 +1,5 @@
-"""Configs: defaults, units, conversions, and one-line errors naming key, value and range."""
+"""Configs (the model's sections and [continuum]): defaults, units, conversions, and
+one-line errors naming key, value and range."""
 
 import json
 import math
@@ -8,7 +9,14 @@ import sys
 import pytest
 
 from biofilm_jax.cli import main
-from biofilm_jax.config import ConfigError, load_config, parse_config, validate_params
+from biofilm_jax.config import (
+    ConfigError,
+    load_config,
+    load_continuum_config,
+    parse_config,
+    parse_continuum_config,
+    validate_params,
+)
 from biofilm_jax.params import default_params, delta0_from_sigma0, sigma0_from_delta0
 
 
@@ -100,3 +108,108 @@ def test_help_is_fast_and_does_not_import_jax():
             "print('jax_md' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+# ----------------------------------------------------------------------------- [continuum]
+
+
+def test_shipped_continuum_configs_load():
+    from biofilm_jax.models import continuum as C
+
+    iso = load_continuum_config("configs/continuum_isobaric.toml")
+    non = load_continuum_config("configs/continuum_nonisobaric.toml")
+    assert C.regime(iso.params.alpha, iso.params.beta, iso.params.xi) == "isobaric"
+    assert C.regime(non.params.alpha, non.params.beta, non.params.xi) == "non-isobaric"
+    assert float(iso.params.rho_t) == 1.5 and float(iso.params.xi) == 0.5
+    assert float(non.params.beta) == 1.25
+
+
+def test_dimensional_continuum_config_units():
+    """Seed's fitted values converted once: α = 1.4/h, λ/η₂D = 360 pN/μm / (1e5 Pa·s/1 μm).
+
+    The dimensional front speed equals the nondimensional one (β/α = 2.5/1.4) times
+    √(αD) with α in 1/h and D = λℓ_η/η in μm²/h.
+    """
+    from biofilm_jax.models import continuum as C
+
+    cfg = load_continuum_config("configs/continuum_dimensional.toml")
+    assert float(cfg.params.alpha) == pytest.approx(1.4 / 3600, rel=1e-14)
+    assert float(cfg.params.D) == pytest.approx(360.0 / 1e5, rel=1e-14)   # μm²/s
+    c_dim = float(C.travelling_front(cfg.params)["c_star"]) * 3600       # μm/h
+    c_nd = float(C.travelling_front(C.make_params(beta=2.5 / 1.4))["c_star"])
+    assert c_dim == pytest.approx(c_nd * math.sqrt(1.4 * 360 / 1e5 * 3600), rel=1e-8)
+
+
+@pytest.mark.parametrize("text, key", [
+    ("[continuum]\nbeta = 2.5\nxi = 0.5\nrho_t = 1.5\ngamma = 1\n", "continuum.gamma"),
+    ("[continuum]\nbeta = -2.5\nxi = 0.5\nrho_t = 1.5\n", "continuum.beta = -2.5"),
+    ("[continuum]\nxi = 0.5\nrho_t = 1.5\n", "continuum.beta is missing"),
+    ("[continuum]\nbeta = 2.5\nxi = 0.5\nrho_t = 0.9\n", "continuum.rho_t = 0.9"),
+    ("[continuum]\nbeta = 2.5\nxi = 0.5\nrho_t = 1.5\ndrag = 'x'\n", "continuum.drag"),
+    ("[continuum]\nbeta = 2.5\nxi = 0.5\nrho_t = 1.5\n[continuum.numerics]\ndx = 0\n",
+     "continuum.numerics.dx = 0"),
+    ("[continuum]\nunits = 'dimensional'\nalpha = 1\n", "continuum.alpha"),
+])
+def test_bad_continuum_config_one_line_error(tmp_path, text, key):
+    from biofilm_jax.models.continuum import ContinuumConfigError
+
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    with pytest.raises(ContinuumConfigError) as e:
+        load_continuum_config(f)
+    msg = str(e.value)
+    assert key in msg and "\n" not in msg
+
+
+@pytest.mark.parametrize("doc, message", [
+    ({}, "continuum: missing [continuum] table"),
+    ({"continuum": {"beta": 2.5, "xi": 0.5, "rho_t": 1.5}, "z": {}, "a": {}},
+     "a: unknown top-level table (allowed: [continuum])"),
+    ({"continuum": {"beta": True, "xi": 0.5, "rho_t": 1.5}},
+     "continuum.beta = True: must be a finite number"),
+    ({"continuum": {"beta": 2.5, "xi": 1.5, "rho_t": 1.5}},
+     "continuum.xi = 1.5: must be in (0, 1] (vertical/horizontal footprint)"),
+    ({"continuum": {"beta": 2.5, "xi": 0.5, "rho_t": 1.5, "numerics": {"switch_width": -1}}},
+     "continuum.numerics.switch_width = -1: must be ≥ 0"),
+    ({"continuum": {"beta": 2.5, "xi": 0.5, "rho_t": 1.5, "numerics": {"n_frames": 9.5}}},
+     "continuum.numerics.n_frames = 9.5: must be an integer"),
+    ({"continuum": {"beta": 2.5, "xi": 0.5, "rho_t": 1.5, "numerics": {"solver": "rk4"}}},
+     "continuum.numerics.solver = 'rk4': must be one of heun, euler, tsit5"),
+    ({"continuum": {"beta": 2.5, "xi": 0.5, "rho_t": 1.5,
+                    "numerics": {"initial_radius": 0.01}}},
+     "continuum.numerics.initial_radius = 0.01: must be ≥ dx = 0.05"),
+])
+def test_continuum_config_messages(doc, message):
+    """The continuum sections word their errors as they always have (whole messages)."""
+    from biofilm_jax.models.continuum import ContinuumConfigError
+
+    with pytest.raises(ContinuumConfigError) as e:
+        parse_continuum_config(doc)
+    assert str(e.value) == message
+
+
+def test_continuum_config_file_errors(tmp_path):
+    from biofilm_jax.models.continuum import ContinuumConfigError
+
+    with pytest.raises(ContinuumConfigError, match="config file '.*nope.toml': not found"):
+        load_continuum_config(tmp_path / "nope.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[continuum\n")
+    with pytest.raises(ContinuumConfigError, match=r"config file '.*bad.toml': invalid TOML \("):
+        load_continuum_config(bad)
+    with pytest.raises(ConfigError, match=r"nope.toml: no such config file"):
+        load_config(tmp_path / "nope.toml")
+
+
+def test_continuum_defaults_follow_numerics():
+    """Keys a continuum config leaves out take `Numerics`' values (scaled by ℓ, 1/α, ρ̃0)."""
+    from biofilm_jax.models.continuum import Numerics
+
+    cfg = parse_continuum_config({"continuum": {"beta": 2.5, "xi": 0.5, "rho_t": 1.5,
+                                                "alpha": 2.0, "rho0": 1.1}})
+    n = cfg.numerics
+    assert (n.dx, n.cfl, n.initial_radius, n.n_frames, n.solver) == (
+        Numerics.dx, Numerics.cfl, Numerics.initial_radius, Numerics.n_frames, Numerics.solver)
+    assert n.t_final == Numerics.t_final / 2.0 and n.length is None
+    assert n.initial_density == Numerics.initial_density * 1.1
+    assert float(cfg.params.switch_width) == pytest.approx(2e-3 * (1.5 - 1.1), rel=1e-12)

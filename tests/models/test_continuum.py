@@ -14,10 +14,11 @@ Every reference number is derived independently of the code under test:
 
 The PDE (method of lines), the shooting solver and the closed forms are three
 separate code paths; the tests compare them with each other and with the seed.
+The continuum configs are tested in tests/test_config.py, the commands in
+tests/cli/test_continuum.py.
 """
 
 import cmath
-import json
 import math
 
 import jax
@@ -307,76 +308,20 @@ def test_sphere_pressure():
     assert float(C.sphere_velocity(1e-4, 3.0, 1.0)) == pytest.approx(0.5e-4, rel=1e-8)
 
 
-# ----------------------------------------------------------------------------- configs & CLI
+# ----------------------------------------------------------------------------- failures
 
 
-def test_shipped_configs_load():
-    iso = C.load_config("configs/continuum_isobaric.toml")
-    non = C.load_config("configs/continuum_nonisobaric.toml")
-    assert C.regime(iso.params.alpha, iso.params.beta, iso.params.xi) == "isobaric"
-    assert C.regime(non.params.alpha, non.params.beta, non.params.xi) == "non-isobaric"
-    assert float(iso.params.rho_t) == 1.5 and float(iso.params.xi) == 0.5
-    assert float(non.params.beta) == 1.25
+def test_run_failures_are_typed_errors():
+    """A run that cannot be trusted raises `ContinuumError` (still a RuntimeError); a bad
+    choice of solver is a `ContinuumConfigError` (a `ConfigError`)."""
+    from biofilm_jax.errors import BiofilmError, ConfigError, ContinuumError
 
-
-def test_dimensional_config_units():
-    """Seed's fitted values converted once: α = 1.4/h, λ/η₂D = 360 pN/μm / (1e5 Pa·s/1 μm).
-
-    The dimensional front speed equals the nondimensional one (β/α = 2.5/1.4) times
-    √(αD) with α in 1/h and D = λℓ_η/η in μm²/h.
-    """
-    cfg = C.load_config("configs/continuum_dimensional.toml")
-    assert float(cfg.params.alpha) == pytest.approx(1.4 / 3600, rel=1e-14)
-    assert float(cfg.params.D) == pytest.approx(360.0 / 1e5, rel=1e-14)   # μm²/s
-    c_dim = float(C.travelling_front(cfg.params)["c_star"]) * 3600       # μm/h
-    c_nd = float(C.travelling_front(C.make_params(beta=2.5 / 1.4))["c_star"])
-    assert c_dim == pytest.approx(c_nd * math.sqrt(1.4 * 360 / 1e5 * 3600), rel=1e-8)
-
-
-@pytest.mark.parametrize("text, key", [
-    ("[continuum]\nbeta = 2.5\nxi = 0.5\nrho_t = 1.5\ngamma = 1\n", "continuum.gamma"),
-    ("[continuum]\nbeta = -2.5\nxi = 0.5\nrho_t = 1.5\n", "continuum.beta = -2.5"),
-    ("[continuum]\nxi = 0.5\nrho_t = 1.5\n", "continuum.beta is missing"),
-    ("[continuum]\nbeta = 2.5\nxi = 0.5\nrho_t = 0.9\n", "continuum.rho_t = 0.9"),
-    ("[continuum]\nbeta = 2.5\nxi = 0.5\nrho_t = 1.5\ndrag = 'x'\n", "continuum.drag"),
-    ("[continuum]\nbeta = 2.5\nxi = 0.5\nrho_t = 1.5\n[continuum.numerics]\ndx = 0\n",
-     "continuum.numerics.dx = 0"),
-    ("[continuum]\nunits = 'dimensional'\nalpha = 1\n", "continuum.alpha"),
-])
-def test_bad_config_one_line_error(tmp_path, text, key):
-    f = tmp_path / "bad.toml"
-    f.write_text(text)
-    with pytest.raises(C.ContinuumConfigError) as e:
-        C.load_config(f)
-    msg = str(e.value)
-    assert key in msg and "\n" not in msg
-
-
-def test_cli_json_and_error(tmp_path, capsys):
-    import argparse
-
-    from biofilm_jax.cli import continuum as continuum_cli
-
-    parser = argparse.ArgumentParser(prog="biofilm-jax")
-    continuum_cli.register(parser.add_subparsers())
-    f = tmp_path / "small.toml"
-    f.write_text("[continuum]\nbeta = 2.5\nxi = 0.5\nrho_t = 1.5\n"
-                 "[continuum.numerics]\ndx = 0.2\nt_final = 10.0\nlength = 14.0\n")
-    args = parser.parse_args(["continuum", str(f), "--json", "--plot", str(tmp_path / "a.png")])
-    assert args.func is continuum_cli.cmd_continuum
-    assert args.func(args) == 0
-    out = json.loads(capsys.readouterr().out)
-    for k in ("c_star", "c_star_front", "periphery_width", "interior_decay_rate", "plateau",
-              "regime", "inputs", "kappa"):
-        assert k in out
-    assert out["regime"] == "isobaric" and out["inputs"]["beta"] == 2.5
-    assert out["c_star"] == pytest.approx(out["c_star_front"], rel=2e-2)
-    assert (tmp_path / "a.png").stat().st_size > 1000
-    bad = tmp_path / "bad.toml"
-    bad.write_text("[continuum]\nbeta = 0\nxi = 0.5\nrho_t = 1.5\n")
-    args = parser.parse_args(["continuum", str(bad)])
-    assert args.func(args) == 2
-    err = capsys.readouterr().err.strip()
-    assert "continuum.beta = 0" in err and "\n" not in err
-    args = parser.parse_args(["continuum-phase", "--plot", "x.png"])
-    assert args.func is continuum_cli.cmd_continuum_phase
+    p = C.make_params(beta=2.5)
+    with pytest.raises(ContinuumError, match="the edge reached the end of the domain") as e:
+        C.simulate(p, dx=0.2, t_final=10.0, length=4.0)
+    assert isinstance(e.value, RuntimeError) and isinstance(e.value, BiofilmError)
+    with pytest.raises(C.ContinuumConfigError, match="solver = 'tsit5' with switch_width = 0"):
+        C.simulate(C.make_params(beta=2.5, switch_width=0.0), solver="tsit5")
+    assert issubclass(C.ContinuumConfigError, ConfigError)
+    with pytest.raises(C.ContinuumConfigError, match="vertical_transport = true with drag"):
+        C.ContinuumModel(drag="horizontal", vertical_transport=True)
