@@ -63,14 +63,19 @@ def pair_overlap(r_i, n_i, l_i, r_j, n_j, l_j, R, closest=None):
 
 
 def pair_energy(r_i, n_i, l_i, r_j, n_j, l_j, params, closest=None):
-    """Hertz contact energy E0 R^{1/2} δ^{5/2} of one pair (S6), pN·μm."""
+    """Hertz contact energy E0 R^{1/2} δ^{5/2} of one pair (S6), pN·μm; 0 when apart.
+
+    Shapes: r, n (3,), l scalar (μm; vmap for batches); params: `Params` (R, E0);
+    ``closest`` optional (σ*, τ*) as in `pair_overlap`.  Returns a scalar.
+    """
     delta = pair_overlap(r_i, n_i, l_i, r_j, n_j, l_j, params.R, closest)
     d = jnp.where(delta > 0, delta, 0.0)
     return params.E0 * jnp.sqrt(params.R) * d * d * jnp.sqrt(d)
 
 
 def all_pairs(n_cells: int):
-    """Index pairs i < j of all cells, shape (2, n(n−1)/2) (for small systems)."""
+    """Index pairs i < j of all cells, int (2, n(n−1)/2): the pair sum of S16 in full
+    (O(N²), for small systems and tests; runs use a neighbour list)."""
     i, j = jnp.triu_indices(n_cells, k=1)
     return jnp.stack([i, j])
 
@@ -81,8 +86,15 @@ def gather_pairs(r, n, l, alive, pairs):
     An index ≥ N (jax-md's padding) or a dead cell masks the pair.  A cell
     whose state went NaN/Inf must not contaminate its neighbours (so the
     run's error names the right cell): its pairs are dropped and safe values
-    fed instead.  Returns (valid (M,), (i, j) clamped to [0, N), and
-    (r_i, n_i, l_i, r_j, n_j, l_j)).
+    fed instead.
+
+    Args:
+      r, n: (N, 3) centres (μm) and orientations; l: (N,) lengths (μm);
+      alive: (N,) bool; pairs: (2, M) int.
+
+    Returns:
+      (valid (M,) bool, (i, j) each (M,) int clamped to [0, N), and
+      (r_i, n_i, l_i, r_j, n_j, l_j) with shapes (M, 3), (M, 3), (M,), ...).
     """
     N = r.shape[0]
     i, j = pairs[0], pairs[1]
@@ -99,7 +111,8 @@ def gather_pairs(r, n, l, alive, pairs):
 
 
 def pair_closest(r, n, l, alive, pairs):
-    """Closest-point parameters (σ*, τ*) of the listed pairs, each (M,), no gradient.
+    """Closest-point parameters (σ*, τ*) of the listed pairs (for d_ij of S6), each (M,),
+    dimensionless, no gradient.  Args as in `gather_pairs`.
 
     Computed once, they serve the energy (`pair_energies` with ``closest``)
     and the stiffness blocks (`stiffness.contact_gn_sums`) of the same step.
@@ -152,7 +165,9 @@ def total_energy(r, n, l, alive, params, pairs=None):
 
 @jax.jit
 def generalized_forces(r, n, l, alive, params, pairs=None):
-    """F = −∂E/∂r (pN) and G = −∂E/∂n (pN·μm), each (N, 3), by ``jax.grad``.
+    """F = −∂E/∂r (pN) and G = −∂E/∂n (pN·μm) of S16, each (N, 3), by ``jax.grad``.
+
+    The right-hand side of S17; arguments as in `total_energy`.
 
     G is the unconstrained gradient with respect to the 3-vector n; its
     component along n is taken up by the Lagrange multiplier of S17 (see

@@ -32,14 +32,16 @@ def parallel_tolerance(dtype) -> float:
     The generic closest-point formula divides by det = |a|²|b|² sin²(angle),
     whose rounding error is ~ε |a|²|b|²; below ~100 ε the generic result is
     noise, so the parallel rule (midpoint of the overlap) takes over.
+    Returns a dimensionless Python float (≈ 2.2e-14 in float64, 1.2e-5 in float32).
     """
     return float(100.0 * jnp.finfo(dtype).eps)
 
 
 def closest_parameters(r_i, n_i, l_i, r_j, n_j, l_j):
-    """Parameters σ*, τ* ∈ [−1, 1] of the closest points of two segments.
+    """Parameters σ*, τ* ∈ [−1, 1] of the closest points of two segments (for d_ij of S6).
 
-    The closest points are r_i + σ* (ℓ_i/2) n_i and r_j + τ* (ℓ_j/2) n_j.
+    The closest points are r_i + σ* (ℓ_i/2) n_i and r_j + τ* (ℓ_j/2) n_j; one
+    pair per call (vmap for batches).
 
     Args:
       r_i, r_j: centres, shape (3,), μm.
@@ -47,7 +49,7 @@ def closest_parameters(r_i, n_i, l_i, r_j, n_j, l_j):
       l_i, l_j: cylinder lengths, scalars, μm (may be 0).
 
     Returns:
-      (σ*, τ*), scalars, without gradient (see module docstring).
+      (σ*, τ*), dimensionless scalars, without gradient (see module docstring).
     """
     a = 0.5 * l_i * n_i
     b = 0.5 * l_j * n_j

@@ -29,7 +29,11 @@ def grow_length(l, alpha, dt, R):
 
 
 def time_to_length(l_from, l_to, alpha, R):
-    """Time (s) for a cell at rate α to grow from l_from to l_to (inverse of S4)."""
+    """Time (s) for a cell at rate α to grow from l_from to l_to (inverse of S4).
+
+    Shapes broadcast: lengths μm, α 1/s, R μm.  With l_from = ℓ0 and
+    l_to = 2ℓ0 + 2R this is the doubling time of S5.
+    """
     c = 4.0 * R / 3.0
     return jnp.log((l_to + c) / (l_from + c)) / alpha
 
@@ -47,6 +51,8 @@ def daughter_positions(r, n, l0, R):
 def normal_by_id(key, ids, dtype):
     """One standard normal per id, a deterministic function of (key, id).
 
+    Shapes: key a PRNG key, ids (N,) int → (N,) of ``dtype``.
+
     Keying draws by cell id (not by slot or step) makes a run independent of
     its capacity and of how it was chunked or resumed."""
     return jax.vmap(lambda i: jax.random.normal(jax.random.fold_in(key, i), (), dtype))(ids)
@@ -54,6 +60,9 @@ def normal_by_id(key, ids, dtype):
 
 def alpha_for_ids(key, ids, params):
     """Growth rates drawn at birth from N(⟨α⟩, sd²), keyed by cell id (1/s).
+
+    ⟨α⟩ comes from the doubling time through S5, sd = 0.2⟨α⟩ (seed, "Choice
+    of parameters"), both in ``params`` (1/s).  Shapes: ids (N,) int → (N,).
 
     The Gaussian is floored at 10⁻³⟨α⟩ (a 5σ event at the default
     sd = 0.2⟨α⟩) so that no cell shrinks or freezes.

@@ -82,8 +82,10 @@ def velocities(F, G, n, K):
 def advance_orientation(n, ndot, dt):
     """n(t + dt) along the great circle with initial velocity ṅ (exponential map).
 
-    n' = cos(|ṅ|dt) n + sin(|ṅ|dt) ṅ/|ṅ|, then renormalised against
-    round-off; ṅ is first projected onto the tangent plane.  Shapes (N, 3).
+    Keeps the constraint |n| = 1 of S17 for any step: n' = cos(|ṅ|dt) n +
+    sin(|ṅ|dt) ṅ/|ṅ|, then renormalised against round-off; ṅ is first
+    projected onto the tangent plane.  Shapes: n, ṅ (N, 3) (ṅ in 1/s), dt s;
+    returns (N, 3) unit vectors.
     """
     ndot = ndot - jnp.sum(ndot * n, axis=-1, keepdims=True) * n
     speed2 = jnp.sum(ndot * ndot, axis=-1, keepdims=True)
@@ -106,7 +108,8 @@ def friction_matrix(K):
 
 
 def tangent_basis(n):
-    """Two orthonormal vectors spanning the plane ⊥ n, shape (N, 3, 2)."""
+    """Two orthonormal vectors spanning the plane ⊥ n (the ṅ allowed by S17's
+    constraint), n (N, 3) unit → (N, 3, 2), dimensionless."""
     ez = jnp.zeros_like(n).at[:, 2].set(1.0)
     ex = jnp.zeros_like(n).at[:, 0].set(1.0)
     ref = jnp.where((jnp.abs(n[:, 2]) < 0.9)[:, None], ez, ex)
@@ -156,7 +159,9 @@ def cholesky_solve(A, b):
 
 
 def implicit_solve(F, G, n, K, D, dt, alive):
-    """`implicit_displacements` with D given as an entry accessor (no 6×6 array).
+    """`implicit_displacements` (S15, S17) with D given as an entry accessor (no 6×6 array).
+
+    Args and returns as in `implicit_displacements`, except D.
 
     ``D(a, b)`` returns the (N,) entry (a, b) of the symmetric 6×6 stiffness
     block (e.g. `stiffness.packed_stiffness`).  With T = [t1 t2] spanning the plane ⊥ n, the tangent-space matrix
@@ -196,7 +201,7 @@ def implicit_solve(F, G, n, K, D, dt, alive):
 
 
 def implicit_displacements(F, G, n, K, D, dt, alive):
-    """Displacements (Δr, Δn) of one linearly implicit step, |n| = 1 constraint exact.
+    """Displacements (Δr, Δn) of one linearly implicit step of S17, |n| = 1 constraint exact.
 
     Solves (M/dt + D) Δq = (F, G) + λ (0, n), n·Δn = 0, per cell, in the
     5-dimensional tangent space Δq = B y, B = [[I₃, 0], [0, T]] (T spans the

@@ -1,7 +1,9 @@
 """Per-cell stiffness blocks for the linearly implicit (block-Jacobi) step.
 
 The stiff modes of the model are per cell: a cell's height and tilt on the
-surface (relaxation time η0/(3E): 23 ms at η0 = 20 Pa·s), and in full 3D the
+surface (relaxation time η0/(3E0) = 22.5 ms at η0 = 20 Pa·s and the seed's
+E0 = Y/(2 − 2ν²) = 296 Pa, Y = 450 Pa, ν = 0.49: at rest on the surface, S8–S13
+give a vertical stiffness 3E0ℓ against the drag η0ℓ of S15), and in full 3D the
 motion of a cell against its own contacts through the weak ambient drag.
 The semi-implicit scheme of `integrate` solves, per cell,
 
@@ -42,7 +44,10 @@ __all__ = ["surface_hessian_zn", "surface_forces_and_hessian", "contact_gn_block
 def psd_2x2(a, b, c):
     """Positive part of the symmetric 2×2 [[a, b], [b, c]] (batched), as (a', b', c').
 
-    Differentiable everywhere (safe square roots), also for a zero matrix."""
+    The eigen-decomposition with negative eigenvalues set to 0 (the PSD
+    clipping of the surface Hessian of S8–S11).  Shapes: a, b, c (N,) (any
+    common shape), any units; returns three arrays of that shape and unit.
+    Differentiable everywhere (`safe` square roots), also for a zero matrix."""
     tr = 0.5 * (a + c)
     disc = safe_sqrt(0.25 * (a - c) ** 2 + b * b)
     l1, l2 = tr + disc, tr - disc  # l1 ≥ l2
@@ -68,9 +73,9 @@ def _surface_zn_energy(params):
 
 
 def surface_hessian_zn(r, n, l, params):
-    """Hessian of E_s,i with respect to (z, n_z) per cell, PSD-clipped.
+    """Hessian of E_s,i (S12: S8 + S10) with respect to (z, n_z) per cell, PSD-clipped.
 
-    Shapes: r, n (N, 3); l (N,).  Returns (h_zz, h_zn, h_nn), each (N,), in
+    Shapes: r, n (N, 3); l (N,) (μm); params: `Params`.  Returns (h_zz, h_zn, h_nn), each (N,), in
     pN/μm, pN, pN·μm.
     """
     zn = jnp.stack([r[:, 2], n[:, 2]], -1)
@@ -101,9 +106,11 @@ def surface_forces_and_hessian(r, n, l, params):
 
 
 def _gn_weights(r, n, l, alive, params, pairs, closest):
-    """Per pair: ends (i, j), φ''(δ) (0 if masked or apart), unit separation ê, arc positions s_i, s_j."""
+    """Per pair: ends (i, j) (M,), φ''(δ) of S6 (M,) pN/μm (0 if masked or apart),
+    unit separation ê (M, 3), arc positions s_i, s_j (M,) μm."""
     valid, (ic, jc), (ri, ni, li, rj, nj, lj) = gather_pairs(r, n, l, alive, pairs)
     d, si, sj = closest_separation(ri, ni, li, rj, nj, lj, closest)
+    # floored, not masked: D only sets the step's stability, and ê of a d = 0 pair is moot
     dist = jnp.sqrt(jnp.maximum(jnp.sum(d * d, -1), 1e-30))
     e = d / dist[:, None]
     delta = 2.0 * params.R - dist
@@ -162,7 +169,9 @@ def packed_stiffness(S, surface, kappa):
 
 
 def contact_gn_sums(r, n, l, alive, params, pairs, closest=None):
-    """The Gauss–Newton blocks of `contact_gn_blocks` in packed form, (N, 3, 6).
+    """The Gauss–Newton blocks of `contact_gn_blocks` (S6) in packed form, (N, 3, 6).
+
+    Args as in `contact_gn_blocks`; S_k in pN/μm · μm^k.
 
     Since u_i u_iᵀ = [[êêᵀ, s_i êêᵀ], [s_i êêᵀ, s_i² êêᵀ]], the 6×6 block of
     cell i is fixed by S_k = Σ_j φ''(δ_ij) s_i^k êêᵀ, k = 0, 1, 2 (the rr, rn

@@ -55,7 +55,10 @@ _GL_W = 0.5 * _GL_W
 
 
 def penetration_ends(z, n_z, l, R):
-    """δ at the two ends s = −ℓ/2 and s = +ℓ/2 of the centre line (S7), μm."""
+    """δ at the two ends s = −ℓ/2 and s = +ℓ/2 of the centre line (S7), μm.
+
+    Shapes broadcast: z, n_z, l (N,) (z, l in μm), R μm; returns two (N,) arrays.
+    """
     m = R - z
     half = 0.5 * l * n_z
     return m + half, m - half
