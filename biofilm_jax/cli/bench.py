@@ -6,10 +6,17 @@ import json
 
 
 def _cmd_bench(args) -> int:
+    from ..errors import ConfigError
     from ..sim.bench import bench
+    from ..sim.scenes import load_scene
 
-    rows = bench(sizes=[int(x) for x in args.sizes.split(",")], dtypes=args.dtypes.split(","),
-                 schemes=args.schemes.split(","), steps=args.steps, repeats=args.repeats, mode=args.mode)
+    try:
+        sizes = [int(x) for x in args.sizes.split(",")]
+    except ValueError:
+        raise ConfigError(f"--sizes {args.sizes!r} is not allowed: must be comma-separated cell counts") from None
+    scene = load_scene(args.scene) if args.scene else None
+    rows = bench(sizes=sizes, dtypes=args.dtypes.split(","), schemes=args.schemes.split(","), steps=args.steps,
+                 repeats=args.repeats, mode=args.mode, scene=scene)
     if args.json:
         print(json.dumps(rows, indent=2))
     return 0
@@ -17,7 +24,8 @@ def _cmd_bench(args) -> int:
 
 def register(sub) -> None:
     p = sub.add_parser("bench", help="benchmark the colony step (ms/step, cell-steps/s)")
-    p.add_argument("--sizes", default="100,1000,5000", help="colony sizes (cells)")
+    p.add_argument("--sizes", default="100,1000,5000", help="colony sizes (cells) of packed discs")
+    p.add_argument("--scene", metavar="FILE.npz", help="time the step on these cells instead: arrays r, n, l (μm)")
     p.add_argument("--dtypes", default="float32,float64")
     p.add_argument("--schemes", default="semi_implicit,euler")
     p.add_argument("--steps", type=int, default=20, help="steps per timed chunk")

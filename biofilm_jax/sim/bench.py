@@ -16,12 +16,48 @@ import time
 
 import numpy as np
 
-__all__ = ["bench"]
+__all__ = ["bench", "time_step"]
+
+
+def time_step(run, carry, steps: int, repeats: int) -> dict:
+    """Compile time and median wall time per step of ``run.chunk(carry, steps)``.
+
+    The first call (compile + one chunk) is timed alone; then ``repeats`` chunks, each
+    with ``block_until_ready``.  Returns a row: ms_per_step (median), min/max, compile_s
+    (the first call less one median chunk), pairs (jax-md), contacts (listed), prunes.
+    """
+    import jax
+
+    cap = carry.cells.capacity
+    t0 = time.perf_counter()
+    c1, _ = run.chunk(carry, steps)
+    jax.block_until_ready(c1.cells.r)
+    first = time.perf_counter() - t0
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        c1, ps = run.chunk(carry, steps)
+        jax.block_until_ready(c1.cells.r)
+        times.append(time.perf_counter() - t0)
+    per_step = float(np.median(times)) / steps
+    return dict(ms_per_step=1e3 * per_step, ms_min=1e3 * min(times) / steps, ms_max=1e3 * max(times) / steps,
+                compile_s=first - per_step * steps, pairs=int(np.sum(np.asarray(ps.nbrs.idx[0]) < cap)),
+                contacts=int(np.sum(np.asarray(ps.contacts.pairs[0]) < cap)), prunes=int(ps.contacts.n_prunes))
+
+
+HEADER = (f"{'cells':>6} {'dtype':>8} {'scheme':>14} {'compile/s':>9} {'ms/step':>8} "
+          f"{'cell-steps/s':>12} {'s per sim-min':>13} {'pairs':>8} {'contacts':>8} {'prunes':>6}")
 
 
 def bench(sizes=(100, 1000, 5000), dtypes=("float32", "float64"), schemes=("semi_implicit", "euler"),
-          steps=20, repeats=5, mode="quasi3d", dt=None, out=print):
-    """Time the stepper; print one row per (size, dtype, scheme). Returns the rows."""
+          steps=20, repeats=5, mode="quasi3d", dt=None, scene=None, out=print):
+    """Time the colony step; print one row per (size, dtype, scheme). Returns the rows.
+
+    The cells are a packed disc of about each of ``sizes`` cells (`scenes.packed_colony`),
+    or, with ``scene`` = (r, n, l) (`scenes.load_scene`), exactly those cells (sizes
+    ignored).  They start at capacity ~1.25 × M (a power of two), in the config's
+    default parameters of ``mode`` (growth and division included, as in a run).
+    """
     import jax
     import jax.numpy as jnp
 
@@ -32,43 +68,27 @@ def bench(sizes=(100, 1000, 5000), dtypes=("float32", "float64"), schemes=("semi
     from .state import make_state
 
     rows = []
-    out(f"{'cells':>6} {'dtype':>8} {'scheme':>14} {'compile/s':>9} {'ms/step':>8} "
-        f"{'cell-steps/s':>12} {'s per sim-min':>13} {'pairs':>8} {'contacts':>8} {'prunes':>6}")
+    out(HEADER)
     for dtype_name in dtypes:
         if dtype_name == "float64":
             jax.config.update("jax_enable_x64", True)
         dtype = jnp.float64 if dtype_name == "float64" else jnp.float32
         for scheme in schemes:
             cfg = parse_config({"model": {"mode": mode},
-                                "run": {"scheme": scheme, "dtype": dtype_name,
-                                        **({"dt_s": dt} if dt else {})}})
-            for n_cells in sizes:
-                r, n, l = packed_colony(n_cells, cfg.params)
+                                "run": {"scheme": scheme, "dtype": dtype_name, **({"dt_s": dt} if dt else {})}})
+            for n_cells in ([None] if scene is not None else sizes):
+                r, n, l = scene if scene is not None else packed_colony(n_cells, cfg.params)
                 m = len(l)
                 cap = 1 << int(np.ceil(np.log2(m * 1.25)))
                 state = make_state(r, n, l, float(cfg.params.alpha_mean), capacity=cap, dtype=dtype)
                 carry = new_carry(state, h=cfg.run.dt, next_id=m, event_size=cap)
                 run = Run(cfg, dtype, jax.random.PRNGKey(0))
                 run.regrid(carry)
-                t0 = time.perf_counter()
-                c1, _ = run.chunk(carry, steps)
-                jax.block_until_ready(c1.cells.r)
-                compile_s = time.perf_counter() - t0
-                times = []
-                for _ in range(repeats):
-                    t0 = time.perf_counter()
-                    c1, ps = run.chunk(carry, steps)
-                    jax.block_until_ready(c1.cells.r)
-                    times.append(time.perf_counter() - t0)
-                per_step = float(np.median(times)) / steps
-                pairs = int(np.sum(np.asarray(ps.nbrs.idx[0]) < cap))
-                contacts = int(np.sum(np.asarray(ps.contacts.pairs[0]) < cap))
-                row = dict(cells=m, dtype=dtype_name, scheme=scheme, compile_s=compile_s - per_step * steps,
-                           ms_per_step=1e3 * per_step, cell_steps_per_s=m / per_step,
-                           s_per_sim_min=per_step * 60.0 / cfg.run.dt, pairs=pairs, contacts=contacts,
-                           prunes=int(ps.contacts.n_prunes), dt=cfg.run.dt)
+                row = dict(cells=m, dtype=dtype_name, scheme=scheme, **time_step(run, carry, steps, repeats))
+                row.update(cell_steps_per_s=m / (1e-3 * row["ms_per_step"]),
+                           s_per_sim_min=1e-3 * row["ms_per_step"] * 60.0 / cfg.run.dt, dt=cfg.run.dt)
                 rows.append(row)
                 out(f"{m:6d} {dtype_name:>8} {scheme:>14} {row['compile_s']:9.2f} {row['ms_per_step']:8.3f} "
-                    f"{row['cell_steps_per_s']:12.3g} {row['s_per_sim_min']:13.3f} {pairs:8d} {contacts:8d} "
-                    f"{row['prunes']:6d}")
+                    f"{row['cell_steps_per_s']:12.3g} {row['s_per_sim_min']:13.3f} {row['pairs']:8d} "
+                    f"{row['contacts']:8d} {row['prunes']:6d}")
     return rows
