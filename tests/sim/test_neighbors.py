@@ -1,0 +1,201 @@
+"""The jax-md neighbour grid (sim.neighbors): every pair within the cutoff is listed
+(against a brute-force all-pairs check), parked empty slots pair with nothing, a
+too-small buffer is reported, a colony leaving its box is noticed, and a saved layout
+restores to the same lists.
+
+jax_md is imported only through `biofilm_jax.sim.neighbors` (importing it is slow);
+the fixtures are module-scoped so that each layout is allocated once.
+"""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from biofilm_jax.io import RunFile, RunWriter
+from biofilm_jax.sim.neighbors import NeighborGrid, box_positions, contact_cutoff
+
+R, L_MAX, SKIN = 0.8, 2.6, 0.4
+CUTOFF = contact_cutoff(R, L_MAX)                  # 2R + ℓ_max = 4.2 μm
+CAP, N = 96, 60                                    # 60 live cells, 36 empty slots
+
+
+def _listed(nbrs, cap=CAP):
+    """The listed pairs (i, j) of a jax-md OrderedSparse list (padding index cap dropped)."""
+    idx = np.asarray(nbrs.idx)
+    assert idx.shape[0] == 2
+    keep = (idx < cap).all(0)
+    assert np.all(idx[:, ~keep] == cap)            # padding is exactly the index N
+    pairs = [tuple(int(v) for v in p) for p in idx[:, keep].T]
+    assert all(i < j for i, j in pairs)            # ordered: each unordered pair once
+    assert len(set(pairs)) == len(pairs)
+    return set(pairs)
+
+
+def _brute(r, alive, radius):
+    """Live pairs i < j with in-plane centre distance < radius (numpy, all pairs)."""
+    xy = np.asarray(r)[:, :2]
+    d = np.linalg.norm(xy[:, None] - xy[None], axis=-1)
+    ok = np.triu(d < radius, 1) & alive[:, None] & alive[None]
+    return {(int(i), int(j)) for i, j in zip(*np.nonzero(ok))}
+
+
+def _check_pairs(grid, nbrs, r, alive):
+    """Every live pair within the cutoff is listed; nothing beyond cutoff + skin; no dead slot."""
+    listed = _listed(nbrs)
+    missing = _brute(r, alive, CUTOFF) - listed
+    assert not missing, f"pairs within the cutoff not listed: {sorted(missing)[:5]}"
+    assert listed <= _brute(r, alive, grid.cutoff + grid.skin)
+    dead = set(np.nonzero(~alive)[0].tolist())
+    assert not [p for p in listed if dead & set(p)]
+    return listed
+
+
+def _positions(grid, r, alive):
+    return grid.positions(jnp.asarray(r), jnp.asarray(alive))
+
+
+@pytest.fixture(scope="module")
+def colony():
+    """60 live cells on the surface scattered over ±8 μm, and 36 empty slots whose stale
+    centres lie on top of live cells (parking must keep them away)."""
+    rng = np.random.default_rng(7)
+    r = np.zeros((CAP, 3))
+    r[:N, :2] = rng.uniform(-8.0, 8.0, (N, 2)) + [50.0, -20.0]   # far from the origin
+    r[:, 2] = R
+    r[N:, :2] = r[:CAP - N, :2] + 0.01
+    alive = np.arange(CAP) < N
+    grid = NeighborGrid.build(r[alive, :2], CAP, CUTOFF, SKIN)
+    return grid, r, alive, grid.allocate(jnp.asarray(r), jnp.asarray(alive))
+
+
+def test_every_pair_within_the_cutoff_is_listed(colony):
+    grid, r, alive, nbrs = colony
+    assert grid.overflows(nbrs) == (False, False)
+    listed = _check_pairs(grid, nbrs, r, alive)
+    assert len(listed) > N                          # a real test: many pairs
+
+
+def test_update_after_small_moves_keeps_every_pair(colony):
+    grid, r, alive, nbrs = colony
+    rng = np.random.default_rng(8)
+    moved = r.copy()
+    moved[:N, :2] += rng.uniform(-1.0, 1.0, (N, 2))    # past skin/2: jax-md rebuilds
+    new = nbrs.update(_positions(grid, moved, alive))
+    assert grid.overflows(new) == (False, False)
+    _check_pairs(grid, new, moved, alive)
+    tiny = r.copy()
+    tiny[:N, :2] += 0.05                                # within skin/2: the list is reused
+    _check_pairs(grid, nbrs.update(_positions(grid, tiny, alive)), tiny, alive)
+
+
+def test_parked_empty_slots_produce_no_pairs(colony):
+    grid, r, alive, nbrs = colony
+    pos = np.asarray(_positions(grid, r, alive))
+    np.testing.assert_array_equal(pos[~alive], grid.park[~alive])
+    np.testing.assert_allclose(pos[alive], r[alive, :2] + grid.origin)
+    np.testing.assert_array_equal(pos, np.asarray(box_positions(jnp.asarray(r), jnp.asarray(alive),
+                                                                grid.origin, grid.park)))
+    # parking places: in the box, more than the list radius apart, one per bin
+    park = grid.park
+    assert np.all((park >= 0) & (park <= grid.box))
+    d = np.linalg.norm(park[:, None] - park[None], axis=-1) + np.eye(CAP) * 1e9
+    assert d.min() > grid.cutoff + grid.skin
+    # a colony of empty slots only: no pair at all, although their stale centres overlap
+    none_alive = np.zeros(CAP, bool)
+    empty = nbrs.update(_positions(grid, r, none_alive))
+    assert _listed(empty) == set()
+
+
+def test_cells_outside_the_box_are_still_found(colony):
+    grid, r, alive, _ = colony
+    nbrs = grid.allocate(jnp.asarray(r), jnp.asarray(alive), min_cell_capacity=8)
+    out = r.copy()
+    out[0, :2] = 1.7 * grid.box[0] - grid.origin[0], 3.0 - grid.origin[1]   # beyond the box
+    out[1, :2] = out[0, :2] + [1.0, 0.5]
+    new = nbrs.update(_positions(grid, out, alive))
+    assert grid.overflows(new) == (False, False)
+    assert (0, 1) in _check_pairs(grid, new, out, alive)    # and no wrapped-around partner
+    assert grid.outgrown(out[alive, :2])
+
+
+def test_overflows_reports_a_too_small_pair_buffer(colony):
+    grid, r, alive, _ = colony
+    # allocate for clusters of three cells (3 pairs each, at most 3 per bin) ...
+    lattice = 3.0 * (grid.cutoff + grid.skin)
+    k = np.arange(N // 3)
+    centres = np.stack([k % 5, k // 5], 1) * lattice + [50.0, -20.0]
+    sparse = r.copy()
+    sparse[:N, :2] = np.repeat(centres, 3, 0) + np.tile([[0, 0], [0.3, 0], [0, 0.3]], (N // 3, 1))
+    nbrs = grid.allocate(jnp.asarray(sparse), jnp.asarray(alive))
+    assert grid.overflows(nbrs) == (False, False)
+    assert len(_listed(nbrs)) == N                  # 20 clusters × 3 pairs
+    # ... then pack them on a lattice just over half a bin: no bin holds more than 4
+    # cells (the cell list keeps up), but each cell has ~8 neighbours (the pairs do not)
+    h = 0.52 * (grid.cutoff + grid.skin)
+    dense = r.copy()
+    dense[:N, :2] = np.stack([np.arange(N) % 10, np.arange(N) // 10], 1) * h + [50.0, -20.0]
+    assert len(_brute(dense, alive, CUTOFF)) > 2 * np.asarray(nbrs.idx).shape[1]
+    over = nbrs.update(_positions(grid, dense, alive))
+    assert grid.overflows(over) == (False, True)
+    # a larger allocation holds them all
+    again = grid.allocate(jnp.asarray(dense), jnp.asarray(alive))
+    assert grid.overflows(again) == (False, False)
+    _check_pairs(grid, again, dense, alive)
+
+
+def test_overflows_reports_a_full_cell_list_bin(colony):
+    grid, r, alive, nbrs = colony
+    crowd = r.copy()
+    crowd[:N, :2] = np.random.default_rng(9).uniform(-1.0, 1.0, (N, 2)) + [50.0, -20.0]
+    cell_full, _ = grid.overflows(nbrs.update(_positions(grid, crowd, alive)))
+    assert cell_full
+    # allocated with room for the crowd (min_cell_capacity), every pair is found
+    big = grid.allocate(jnp.asarray(r), jnp.asarray(alive), min_cell_capacity=CAP)
+    new = big.update(_positions(grid, crowd, alive))
+    assert grid.overflows(new) == (False, False)
+    assert len(_check_pairs(grid, new, crowd, alive)) == N * (N - 1) // 2
+
+
+def test_outgrown_when_cells_leave_the_region(colony):
+    grid, r, alive, _ = colony
+    xy = r[alive, :2]
+    assert not grid.outgrown(xy)
+    assert not grid.outgrown(np.zeros((0, 2)))      # no live cell: nothing to outgrow
+    margin = grid.cutoff + grid.skin
+    edge = 2 * grid.region - margin - grid.origin   # in colony coordinates
+    for axis in (0, 1):
+        inside, outside = xy.copy(), xy.copy()
+        inside[0, axis] = edge[axis] - 0.01
+        outside[0, axis] = edge[axis] + 0.01
+        assert not grid.outgrown(inside)
+        assert grid.outgrown(outside)
+        low = xy.copy()
+        low[0, axis] = margin - grid.origin[axis] - 0.01
+        assert grid.outgrown(low)
+
+
+def test_layout_depends_on_capacity_not_colony_extent(colony):
+    grid, r, alive, _ = colony
+    other = NeighborGrid.build(r[alive, :2][:10], CAP, CUTOFF, SKIN, centre=grid.centre)
+    np.testing.assert_array_equal(other.box, grid.box)
+    np.testing.assert_array_equal(other.park, grid.park)
+    assert other.fns is grid.fns                    # one jax-md object per layout
+    bigger = NeighborGrid.build(r[alive, :2], 8 * CAP, CUTOFF, SKIN)
+    assert bigger.region >= grid.region and bigger.park.shape == (8 * CAP, 2)
+
+
+def test_to_arrays_restore_round_trip(colony, tmp_path):
+    grid, r, alive, nbrs = colony
+    # through a run file's checkpoint, as a resumed run reads it
+    path = tmp_path / "run.h5"
+    with RunWriter(path, {}) as w:
+        w.write_checkpoint(grid.to_arrays(), {"frame": 0})
+    arrays, _ = RunFile(path).checkpoint()
+    back = NeighborGrid.restore(arrays, CUTOFF, SKIN, grid.capacity_multiplier)
+    for name in ("origin", "box", "park", "centre"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(grid, name))
+    assert (back.region, back.cutoff, back.skin, back.capacity_multiplier) == (
+        grid.region, grid.cutoff, grid.skin, grid.capacity_multiplier)
+    assert back.fns is grid.fns
+    again = back.allocate(jnp.asarray(r), jnp.asarray(alive))
+    np.testing.assert_array_equal(np.asarray(again.idx), np.asarray(nbrs.idx))  # same pairs, in order
