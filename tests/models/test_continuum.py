@@ -112,10 +112,10 @@ def test_closed_form_limits_and_s90():
     """
     for d in (1e-4, 1e-3):
         p = C.make_params(rho_t=1.0 + d)
-        assert float(C.isobaric_front_speed(p)) / float(C.s90_speed(p)) == pytest.approx(
+        assert float(C.isobaric_front_speed(p)) / float(C.speed_S90(p)) == pytest.approx(
             1.0, abs=2 * d)
     p = C.make_params(rho_t=1.5)
-    assert float(C.s90_speed(p)) / float(C.isobaric_front_speed(p)) == pytest.approx(
+    assert float(C.speed_S90(p)) / float(C.isobaric_front_speed(p)) == pytest.approx(
         0.9675, abs=5e-4)                    # S90 is 3.2 % low at the Fig. 11b threshold
     cs = [float(C.isobaric_front_speed(C.make_params(rho_t=r))) for r in (2, 10, 1e3, 1e12)]
     assert all(a < b < 2.0 for a, b in zip(cs, cs[1:]))
@@ -126,8 +126,8 @@ def test_noniso_front_satisfies_corrected_s74_not_printed(noniso_params, noniso_
     """The non-isobaric front (S72 + S73) satisfies the corrected S74, not the printed one."""
     c, y = noniso_front["c_star"], noniso_front["periphery_width"]
     assert noniso_front["regime"] == "non-isobaric"
-    assert float(C.s74_corrected_rhs(noniso_params, c, y)) == pytest.approx(1.5, rel=1e-9)
-    assert abs(float(C.s74_printed_rhs(noniso_params, c, y)) - 1.5) > 0.5
+    assert float(C.rhs_S74(noniso_params, c, y)) == pytest.approx(1.5, rel=1e-9)
+    assert abs(float(C.rhs_S74_printed(noniso_params, c, y)) - 1.5) > 0.5
     # S72 with the e^{−q} prefactor (S71 at x = x_t) holds; the printed e^{−κq} does not
     cc, D = float(c), 1.0
     q = -cc * float(y) / (2 * D)
@@ -213,16 +213,16 @@ def test_isobaric_plateau_s86_s87(iso_run, sharp_runs, iso_params):
     """
     m = iso_run[2]
     eps = float(iso_params.switch_width)
-    kappa = float(C.s86_kappa(iso_params))
+    kappa = float(C.kappa_S86(iso_params))
     assert m["plateau"] - 1.5 == pytest.approx(kappa * eps, rel=0.1)
     assert m["kappa"] == pytest.approx(kappa, rel=1e-3)
     assert m["interior_decay_rate"] == pytest.approx(
-        float(C.s87_decay_rate(iso_params, m["c_star"])), rel=2e-3)
+        float(C.decay_rate_S87(iso_params, m["c_star"])), rel=2e-3)
     ms = sharp_runs[1][0.05][2]
     assert ms["plateau"] == pytest.approx(1.5, abs=2e-4)
     assert ms["kappa"] == pytest.approx(kappa, rel=2e-3)
     assert ms["interior_decay_rate"] == pytest.approx(
-        float(C.s87_decay_rate(iso_params, ms["c_star"])), rel=3e-3)
+        float(C.decay_rate_S87(iso_params, ms["c_star"])), rel=3e-3)
 
 
 def test_noniso_interior(noniso_run, noniso_front, noniso_params):
@@ -263,7 +263,7 @@ def test_vertical_transport_irrelevant_in_isobaric_regime(iso_front):
     model = C.ContinuumModel(drag="total", vertical_transport=True)
     m = _measure(p, model, dx=0.1, t_final=T_ISO, length=30.0)[2]
     assert m["c_star"] == pytest.approx(float(iso_front["c_star"]), rel=1e-3)
-    assert m["kappa"] == pytest.approx(float(C.s86_kappa(p)), rel=2e-3)
+    assert m["kappa"] == pytest.approx(float(C.kappa_S86(p)), rel=2e-3)
 
 
 def test_radial_front_approaches_planar(iso_params, iso_front):
@@ -303,7 +303,7 @@ def test_sphere_pressure():
         assert 1.0 <= ratio < 1.0 + RB_over_R ** 2 / 10
     assert float(C.sphere_pressure(0.0, 2.0, 1.5, 1, 1)) > float(C.flat_pressure(0.0, 2.0, 1, 1))
     v_ok = float(C.sphere_velocity(1.0, 3.0, 1.0))
-    v_s96 = complex(C.sphere_velocity_s96_printed(1.0, 3.0, 1.0))
+    v_s96 = complex(C.sphere_velocity_S96_printed(1.0, 3.0, 1.0))
     assert abs(v_s96 - v_ok) > 0.1
     assert float(C.sphere_velocity(1e-4, 3.0, 1.0)) == pytest.approx(0.5e-4, rel=1e-8)
 

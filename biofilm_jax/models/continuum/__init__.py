@@ -80,7 +80,7 @@ Where the seed's printed formulas are wrong (checked in tests/models/test_contin
   ρ̃t/ρ̃0 = e^{−w} δ sinh(√(w²−δ²))/√(w²−δ²) · [ξχδ/(4w) − w/δ
   + √((w/δ + ξχδ/(4w))² − (1 + χ(ξ − 1)))]⁻¹ — the printed form lacks the factor δ
   and the square root inside sinh, has −√ for +√, and a spurious δ multiplying
-  1 + χ(ξ − 1) (`s74_corrected_rhs`, `s74_printed_rhs`).
+  1 + χ(ξ − 1) (`rhs_S74`, `rhs_S74_printed`).
 * S77 lacks the factor ρ̃t: ρ_v = β ρ̃t (1 − e^{γ₊x})/(c* γ₊).
 * S79: ξβ must read (λ/η)ξβ (as printed it adds 1/time to length²/time²).
 * S84: the source is β κ ρ_h (as S57), not β κ ρ_v; with ρ_v S86 does not follow.
@@ -126,11 +126,11 @@ from .fronts import (
     measure_front,
     noniso_plateau,
     regime,
-    s74_corrected_rhs,
-    s74_printed_rhs,
-    s86_kappa,
-    s87_decay_rate,
-    s90_speed,
+    rhs_S74,
+    rhs_S74_printed,
+    kappa_S86,
+    decay_rate_S87,
+    speed_S90,
     travelling_front,
 )
 from .model import (
@@ -169,7 +169,7 @@ from .sphere import (
     sphere_pressure,
     sphere_pressure_quadrature,
     sphere_velocity,
-    sphere_velocity_s96_printed,
+    sphere_velocity_S96_printed,
 )
 
 __all__ = [
@@ -206,17 +206,17 @@ __all__ = [
     "travelling_front",
     "isobaric_front_speed",
     "isobaric_periphery_width",
-    "s90_speed",
+    "speed_S90",
     "kpp_speed",
-    "s86_kappa",
-    "s87_decay_rate",
+    "kappa_S86",
+    "decay_rate_S87",
     "interior_exponent",
     "noniso_plateau",
-    "s74_corrected_rhs",
-    "s74_printed_rhs",
+    "rhs_S74",
+    "rhs_S74_printed",
     "sphere_cap_area",
     "sphere_velocity",
-    "sphere_velocity_s96_printed",
+    "sphere_velocity_S96_printed",
     "sphere_pressure",
     "sphere_pressure_quadrature",
     "flat_pressure",

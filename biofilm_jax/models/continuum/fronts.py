@@ -158,17 +158,17 @@ def kpp_speed(params: ContinuumParams):
     return 2.0 * jnp.sqrt(params.alpha * params.D)
 
 
-def s90_speed(params: ContinuumParams):
+def speed_S90(params: ContinuumParams):
     """S90 as printed: c* ≃ √(2αλ/η) √(1 − ρ̃0/ρ̃t) [length/time]."""
     return jnp.sqrt(2.0 * params.alpha * params.D) * jnp.sqrt(1.0 - params.rho0 / params.rho_t)
 
 
-def s86_kappa(params: ContinuumParams):
+def kappa_S86(params: ContinuumParams):
     """S86: κ = α/(β(1 − ξ)), fraction of time verticalizable in the isobaric interior."""
     return params.alpha / (params.beta * (1.0 - params.xi))
 
 
-def s87_decay_rate(params: ContinuumParams, c):
+def decay_rate_S87(params: ContinuumParams, c):
     """S87: μ = αξ/(c*(1 − ξ)), spatial decay rate of ρ_h in the isobaric interior [1/length]."""
     return params.alpha * params.xi / (c * (1.0 - params.xi))
 
@@ -214,7 +214,7 @@ def isobaric_periphery_width(params: ContinuumParams):
     return 2.0 * params.D * (jnp.pi - 2.0 * jnp.arctan(kp)) / (c * kp)
 
 
-def _s74_terms(params, c, y_c):
+def _terms_S74(params, c, y_c):
     """S74's w = c x_t/(2D), δ = √(α x_t²/D), χ = β/α and √(w² − δ²) (x_t = −y_c)."""
     x_t = -y_c
     w = c * x_t / (2 * params.D)
@@ -224,19 +224,19 @@ def _s74_terms(params, c, y_c):
     return w, delta, chi, sq
 
 
-def s74_corrected_rhs(params: ContinuumParams, c, y_c):
+def rhs_S74(params: ContinuumParams, c, y_c):
     """Right side of S74 as derived from S72–S73 (package docstring); equals ρ̃t/ρ̃0
     at the non-isobaric travelling front (c*, periphery width y_c)."""
-    w, d, chi, sq = _s74_terms(params, c, y_c)
+    w, d, chi, sq = _terms_S74(params, c, y_c)
     xi = params.xi
     br = xi * chi * d / (4 * w) - w / d + jnp.sqrt(
         (w / d + xi * chi * d / (4 * w)) ** 2 - (1 + chi * (xi - 1)))
     return jnp.real(jnp.exp(-w) * d * jnp.sinh(sq) / sq / br)
 
 
-def s74_printed_rhs(params: ContinuumParams, c, y_c):
+def rhs_S74_printed(params: ContinuumParams, c, y_c):
     """Right side of S74 exactly as printed (for documenting the discrepancy)."""
-    w, d, chi, _ = _s74_terms(params, c, y_c)
+    w, d, chi, _ = _terms_S74(params, c, y_c)
     xi = params.xi
     m = w * w - d * d
     br = xi * chi * d / (4 * w) - w / d - jnp.sqrt(
@@ -311,7 +311,7 @@ def _travelling_front(params: ContinuumParams, kind: str, drag: str, curvature=0
         lo, hi = jnp.asarray(1e-6, dtype) * c_kpp, c_kpp * (1.0 + 1e-9)
         c = _bisect(g, lo, hi)
         y_c, rho, J, _, _ = _periphery_shoot(c, params, uniform, y_max, curvature)
-        mu = s87_decay_rate(params, c)
+        mu = decay_rate_S87(params, c)
         plateau = params.rho_t
         ok = jnp.abs(rho - params.rho_t) < 1e-6 * params.rho_t
     else:

@@ -22,7 +22,7 @@ def sphere_velocity(r, R, alpha):
     return alpha * R * jnp.tan(r / (2.0 * R))
 
 
-def sphere_velocity_s96_printed(r, R, alpha):
+def sphere_velocity_S96_printed(r, R, alpha):
     """S96 exactly as printed, v = αA/(2π√(1 − R(1 − A/2πR²)²)) (dimensionally wrong)."""
     A = sphere_cap_area(r, R)
     return alpha * A / (2 * jnp.pi * jnp.sqrt(1 - R * (1 - A / (2 * jnp.pi * R ** 2)) ** 2 + 0j))
