@@ -29,6 +29,8 @@ import os
 
 import numpy as np
 
+from . import pyplot
+
 from ..analysis import (
     N_NULL_COPIES,
     ONSET_FRACTION,
@@ -60,22 +62,8 @@ _BLUE, _RED = COLORS["horizontal"], COLORS["vertical"]
 _ONSET = f"{100 * ONSET_FRACTION:g} %"          # "5 %"
 
 
-def _plt():
-    """pyplot; the Agg backend unless pyplot is already in use (a notebook's inline
-    backend, a GUI) or MPLBACKEND chooses one."""
-    import sys
-
-    import matplotlib
-
-    if "matplotlib.pyplot" not in sys.modules and not os.environ.get("MPLBACKEND"):
-        matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _fig(ncols=1, w=5.6, h=4.2, **kw):
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(1, ncols, figsize=(w * ncols, h), squeeze=False, **kw)
     return fig, ax[0]
 
@@ -152,7 +140,7 @@ def plot_kymograph(a):
     """Vertical fraction vs radius and time (Supplementary Fig. 16b)."""
     t, edges, frac = a.kymograph
     fig, (ax,) = _fig(w=6.2)
-    plt = _plt()
+    plt = pyplot()
     cmap = plt.get_cmap("coolwarm").with_extremes(bad="0.75")
     if len(t) > 1:
         te = np.r_[t, t[-1] + (t[-1] - t[-2])] / _H
@@ -222,7 +210,7 @@ def plot_force_chains(a):
 
     from .render import render_frame
 
-    plt = _plt()
+    plt = pyplot()
     fig = plt.figure(figsize=(6.4, 7.0))
     ax = fig.add_axes([0.02, 0.1, 0.96, 0.84])
     render_frame(a.final_frame, a.R, ax=ax, title=f"t = {a.t[-1] / _H:.2f} h")
@@ -379,7 +367,7 @@ FIGURES = {
 
 def plot_all(a, outdir, dpi: int = 120) -> list:
     """Write every figure of `FIGURES` as a PNG into ``outdir`` (created); returns paths."""
-    plt = _plt()
+    plt = pyplot()
     os.makedirs(outdir, exist_ok=True)
     out = []
     for name, fn in FIGURES.items():

@@ -9,16 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import pyplot
+
 __all__ = ["plot_run", "plot_phase_diagram", "plot_profiles", "plot_speed_scan", "format_number"]
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def format_number(v, nd=6) -> str:
@@ -33,7 +26,7 @@ def plot_run(res: dict, path: str) -> None:
     """
     from ..models.continuum import cell_centres
 
-    plt = _pyplot()
+    plt = pyplot()
     run, grid, meas = res["_run"]
     p = res["inputs"]
     fr = run.frames
@@ -64,7 +57,7 @@ def plot_phase_diagram(rows: list, path: str) -> None:
 
     ``rows``: `phase_scan` rows; writes a PNG to ``path``.
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4.5))
     xi = np.linspace(0, 1, 101)
     ax.fill_betweenx(xi, 0, 1 - xi, color="#cfe3ff", label="isobaric  α < β(1−ξ)")
@@ -112,7 +105,7 @@ def plot_profiles(path: str, runs=None) -> dict:
         from ..models.continuum import fig11b_profiles
 
         runs = fig11b_profiles()
-    plt = _pyplot()
+    plt = pyplot()
     fig, axs = plt.subplots(1, 2, figsize=(11, 4))
     for ax, (name, r) in zip(axs, runs.items()):
         ax.plot(r["x"], r["rho_h"], "b", label="ρ_h")
@@ -141,7 +134,7 @@ def plot_speed_scan(rows: list, path: str) -> None:
 
     from ..models import continuum as C
 
-    plt = _pyplot()
+    plt = pyplot()
     jax.config.update("jax_enable_x64", True)
     rt = np.geomspace(1.01, 12, 200)
     exact = [float(C.isobaric_front_speed(C.make_params(rho_t=v))) for v in rt]

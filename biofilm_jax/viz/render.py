@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import pyplot
+
 from ..analysis import frame_arrays, open_run, params_from_config
 from ..errors import ConfigError
 from ..physics import surface
@@ -59,18 +61,6 @@ COLORS = {
 VIEWS = ("top", "perspective")
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-# --------------------------------------------------------------------------------------
-# classification and geometry
-# --------------------------------------------------------------------------------------
 def is_vertical(n) -> np.ndarray:
     """Vertical cells: |n_z| > 0.5 (`biofilm_jax.physics.surface.is_vertical`).
 
@@ -381,7 +371,7 @@ def render_frame(frame: dict, R: float, out: str | None = None, *,
             ax.set_title(title, fontsize=10)
     else:
         views = _parse_views(views)
-        plt = _pyplot()
+        plt = pyplot()
         fig = plt.figure(figsize=figsize or (6.4 * len(views), 6.4))
         for i, v in enumerate(views):
             if v == "top":
@@ -416,7 +406,7 @@ def render_run(path, frame: int = -1, out: str = "frame.png", *,
     """
     rf = open_run(path)
     fr = rf.frame(int(frame))
-    plt = _pyplot()
+    plt = pyplot()
     fig = render_frame(fr, _run_radius(rf, R), out, views=views, dpi=dpi)
     plt.close(fig)
     return out
@@ -470,7 +460,7 @@ def render_movie(path, out: str = "run.mp4", *, fps: int = 10, views=("top",),
     w_px = int(round(6.4 * dpi / 16.0)) * 16
     size = (w_px * len(views) / dpi, w_px / dpi)
 
-    plt = _pyplot()
+    plt = pyplot()
     writer = None
     count = 0
     try:

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import pyplot
+
 __all__ = ["plot_thresholds"]
 
 
@@ -30,11 +32,7 @@ def plot_thresholds(curve: dict, rows: list[dict], path: str) -> None:
         is not drawn).
       path: PNG file to write.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     pos = _positive
     l = curve["l"]
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4.2))
