@@ -229,16 +229,31 @@ def colony_step(carry: SimCarry, ps, params, dt, key, opts: StepOptions):
     t = carry.t + dt
     ev = carry.events
     status = carry.status | jnp.where(adv.failed, jnp.int32(Status.SUBSTEPS), jnp.int32(0))
-    n_removed = carry.n_removed
-    alive = c.alive
+    alive, n_removed = c.alive, carry.n_removed
     if opts.mode == "quasi3d":
-        alive, ev, n_gone = _remove_detached(c, r, n, t, ev, params.R)
+        def remove(ev, ps):
+            alive, ev, n_gone = _remove_detached(c, r, n, t, ev, params.R)
+            return alive, ev, ps.dropped(alive), n_gone
+
+        def no_removal(ev, ps):  # nothing left the surface: the lists hold live cells only
+            return c.alive, ev, ps, jnp.int32(0)
+
+        any_gone = jnp.any(c.alive & detached(r, n, c.l, params.R))
+        alive, ev, ps, n_gone = jax.lax.cond(any_gone, remove, no_removal, ev, ps)
         n_removed = n_removed + n_gone
-    ps = ps.dropped(alive)
     l = jnp.where(alive, grow_length(c.l, c.alpha, dt, params.R), c.l)
     grown = c.replace(r=r, n=n, l=l, alive=alive)
-    cells, ev, n_new, div_status, target, ok = _divide(grown, carry.next_id, t, ev, params, key, opts)
-    ps = ps.divided(ok, target, (r, n, l), cells)
+
+    def divide(ev, ps):
+        cells, ev, n_new, bits, target, ok = _divide(grown, carry.next_id, t, ev, params, key, opts)
+        return cells, ev, ps.divided(ok, target, (r, n, l), cells), n_new, bits
+
+    def no_division(ev, ps):  # what `divide` gives when no cell divides, without its cost
+        return grown, ev, ps, jnp.int32(0), jnp.int32(0)
+
+    # most steps divide no cell: skip the slot search, the id-keyed draws and the pair update
+    any_dividing = jnp.any(alive & (l >= params.l_div))
+    cells, ev, ps, n_new, div_status = jax.lax.cond(any_dividing, divide, no_division, ev, ps)
     return SimCarry(cells=cells, t=t, next_id=carry.next_id + 2 * n_new, n_removed=n_removed,
                     n_divisions=carry.n_divisions + n_new, status=status | div_status,
                     max_move=jnp.maximum(carry.max_move, jnp.max(adv.move)), events=ev, h=adv.h,
