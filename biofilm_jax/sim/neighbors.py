@@ -31,6 +31,33 @@ import numpy as np
 __all__ = ["NeighborGrid", "contact_cutoff", "box_positions"]
 
 
+def jax_md_partition():
+    """``jax_md.partition`` (and ``jax_md.space`` with it), imported lazily and alone.
+
+    ``import jax_md`` runs its package ``__init__``, which imports every submodule —
+    ``rigid_body`` alone evaluates JAX arrays at import and takes ~4 s, the whole package
+    ~6 s on this machine — although the neighbour list needs only ``partition`` and
+    ``space`` (0.03 s).  If jax_md is not imported yet, a package module without that
+    ``__init__`` is registered first (its ``__path__`` is jax_md's, so every submodule
+    still imports normally, and attribute access imports a submodule on first use: a
+    later ``import jax_md; jax_md.energy`` works as usual).
+    """
+    import importlib
+    import sys
+
+    if "jax_md" not in sys.modules:
+        import importlib.util
+        import types
+
+        spec = importlib.util.find_spec("jax_md")
+        pkg = types.ModuleType("jax_md", "jax_md, its submodules imported on first use (biofilm_jax)")
+        pkg.__path__ = list(spec.submodule_search_locations)
+        pkg.__spec__, pkg.__file__ = spec, spec.origin
+        pkg.__getattr__ = lambda name: importlib.import_module(f"jax_md.{name}")
+        sys.modules["jax_md"] = pkg
+    return importlib.import_module("jax_md.partition")
+
+
 _NEIGHBOR_FNS: dict = {}
 _CELL_LIST_FNS: dict = {}
 
@@ -39,10 +66,9 @@ def _neighbor_fns(box: tuple, cutoff: float, skin: float, capacity_multiplier: f
     """jax-md neighbour-list functions, one object per layout (so jit caches hit)."""
     key = (box, cutoff, skin, capacity_multiplier)
     if key not in _NEIGHBOR_FNS:
-        from jax_md import partition, space  # lazy: importing jax_md takes seconds
-
+        partition = jax_md_partition()
         _NEIGHBOR_FNS[key] = partition.neighbor_list(
-            space.free()[0], np.asarray(box), r_cutoff=cutoff, dr_threshold=skin,
+            partition.space.free()[0], np.asarray(box), r_cutoff=cutoff, dr_threshold=skin,
             capacity_multiplier=capacity_multiplier,
             format=partition.NeighborListFormat.OrderedSparse)
     return _NEIGHBOR_FNS[key]
@@ -55,6 +81,19 @@ def box_positions(r, alive, origin, park):
 
     xy = r[:, :2] + jnp.asarray(origin, r.dtype)
     return jnp.where(alive[:, None], xy, jnp.asarray(park, r.dtype))
+
+
+def _build(empty, pos):
+    """``empty.update(pos)``, jitted: a full build at the list's fixed sizes."""
+    global _BUILD
+    if _BUILD is None:
+        import jax
+
+        _BUILD = jax.jit(lambda nb, x: nb.update(x))
+    return _BUILD(empty, pos)
+
+
+_BUILD = None
 
 
 def contact_cutoff(R: float, l_max: float) -> float:
@@ -143,24 +182,49 @@ class NeighborGrid:
         Traceable (used inside the jitted stepper)."""
         return box_positions(r, alive, self.origin, self.park)
 
-    def allocate(self, r, alive, min_cell_capacity: int = 0):
-        """A new jax-md neighbour list for the state (host side, not jit-able).
+    def allocate(self, r, alive, min_cell_capacity: int = 0, max_occupancy: int | None = None):
+        """A jax-md neighbour list for the state, with fixed buffer sizes (host side).
 
-        The cell list holds at least ``min_cell_capacity`` cells per bin (a
-        fixed, generous size spares the recompiles of a densifying colony).
-        jax-md makes a new cell-list closure at every allocation; it is swapped
-        for a cached, identical one so that the jitted stepper (for which the
-        closure is static) is not recompiled for every new list.
+        The cell list holds ``max(min_cell_capacity, int(1.5 × fullest bin))`` cells per
+        bin (jax-md's own rule, topped up to a fixed, generous minimum that spares the
+        recompiles of a densifying colony) and the pair list ``max_occupancy`` pairs
+        (default: jax-md's estimate, 1.5 × the pairs found).
+
+        With ``max_occupancy`` given, the list is built by one jitted update of an empty
+        list of those sizes (`_build`), not by jax-md's ``allocate``, which runs op by op
+        and compiles each of its ~100 primitives anew for every capacity (seconds per
+        regrid).  Both give the same pairs in the same order; check ``did_buffer_overflow``.
+        jax-md's cell-list closure is cached per layout so that the jitted stepper (for
+        which it is static) is not recompiled for every new list.
         """
         pos = self.positions(r, alive)
-        # jax-md sizes its bins as (1.5 ×) the fullest bin; top that up to the minimum
-        # here, in one allocation (each one runs op by op, about a second)
-        extra = max(0, min_cell_capacity - int(self.fullest_bin(pos) * self.capacity_multiplier))
-        nb = self.fns.allocate(pos, extra_capacity=extra)
-        if nb.cell_list_fn is not None:
-            key = (tuple(self.box.tolist()), self.cutoff, self.skin, nb.cell_list_capacity)
-            nb = dataclasses.replace(nb, cell_list_fn=_CELL_LIST_FNS.setdefault(key, nb.cell_list_fn))
-        return nb
+        cap = max(int(min_cell_capacity), int(self.fullest_bin(pos) * self.capacity_multiplier))
+        if max_occupancy is None:
+            nb = self.fns.allocate(pos, extra_capacity=cap - int(self.fullest_bin(pos) * self.capacity_multiplier))
+            return dataclasses.replace(nb, cell_list_fn=self._cell_list_fn(nb.cell_list_fn))
+        return _build(self.empty_list(pos.shape[0], cap, int(max_occupancy), pos.dtype), pos)
+
+    def _cell_list_fn(self, made=None):
+        """jax-md's cell-list functions of this layout, one object per layout."""
+        key = (tuple(self.box.tolist()), self.cutoff, self.skin, self.capacity_multiplier)
+        if key not in _CELL_LIST_FNS:
+            partition = jax_md_partition()
+            _CELL_LIST_FNS[key] = made or partition.cell_list(np.asarray(self.box), self.cutoff + self.skin,
+                                                               self.capacity_multiplier)
+        return _CELL_LIST_FNS[key]
+
+    def empty_list(self, n: int, cell_capacity: int, max_occupancy: int, dtype):
+        """A jax-md ``NeighborList`` of n positions with the given buffer sizes and no pairs,
+        marked for a rebuild (its reference positions are infinitely far)."""
+        import jax.numpy as jnp
+
+        partition = jax_md_partition()
+        assert np.all(self.cutoff + self.skin < self.box / 3.0)  # jax-md then uses a cell list
+        return partition.NeighborList(
+            jnp.full((2, max_occupancy), n, jnp.int32), jnp.full((n, 2), jnp.inf, dtype),
+            partition.PartitionError(jnp.zeros((), jnp.uint8)), cell_capacity, max_occupancy,
+            partition.NeighborListFormat.OrderedSparse, self.cutoff + self.skin, self._cell_list_fn(),
+            self.fns.update)
 
     def fullest_bin(self, pos) -> int:
         """Most positions in one bin of jax-md's cell list (its bins: box / ⌊box / (cutoff + skin)⌋)."""
@@ -172,7 +236,7 @@ class NeighborGrid:
     @staticmethod
     def overflows(nbrs) -> tuple[bool, bool]:
         """(cell list overflowed, pair buffer overflowed) of a jax-md list (host side)."""
-        from jax_md.partition import PartitionErrorCode as PEC
+        PEC = jax_md_partition().PartitionErrorCode
 
         code = int(nbrs.error.code)
         return bool(code & PEC.CELL_LIST_OVERFLOW), bool(code & PEC.NEIGHBOR_LIST_OVERFLOW)

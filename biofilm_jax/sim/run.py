@@ -114,16 +114,6 @@ def _grown_capacity(capacity: int, n_alive: int) -> int:
     return cap
 
 
-def _fit_pairs(idx, size, N):
-    """Pad (with N) or cut a (2, M) pair list to exactly `size` columns."""
-    import jax.numpy as jnp
-
-    M = idx.shape[1]
-    if M >= size:
-        return idx[:, :size]
-    return jnp.concatenate([idx, jnp.full((2, size - M), N, idx.dtype)], axis=1)
-
-
 class Run:
     """One colony run on the host: its config, the step's static options, the buffer
     sizes, the neighbour grid and the current jax-md list.
@@ -199,15 +189,19 @@ class Run:
         so that a run compiles once per capacity (and per buffer growth)."""
         import jax.numpy as jnp
 
+        from .neighbors import NeighborGrid
+
         c = carry.cells
         N = c.capacity
-        nb = self.grid.allocate(c.r, c.alive, min_cell_capacity=self.cell_capacity)
-        self.cell_capacity = max(self.cell_capacity, nb.cell_list_capacity or 0)
-        occ = int(np.sum(np.asarray(nb.idx[0]) < N))
-        while occ > 0.75 * self.pairs_per_slot * N:
+        while True:  # pairs_per_slot: at least 4/3 of the pairs found, doubled until so
+            nb = self.grid.allocate(c.r, c.alive, min_cell_capacity=self.cell_capacity,
+                                    max_occupancy=self.pairs_per_slot * N)
+            occ = int(np.sum(np.asarray(nb.idx[0]) < N))
+            if not NeighborGrid.overflows(nb)[1] and occ <= 0.75 * self.pairs_per_slot * N:
+                break
             self.pairs_per_slot *= 2
-        target = self.pairs_per_slot * N
-        self.nbrs = dataclasses.replace(nb, idx=_fit_pairs(nb.idx, target, N), max_occupancy=target)
+        self.cell_capacity = max(self.cell_capacity, nb.cell_list_capacity or 0)
+        self.nbrs = nb
         self.origin = jnp.asarray(self.grid.origin, self.dtype)
         self.park = jnp.asarray(self.grid.park, self.dtype)
 

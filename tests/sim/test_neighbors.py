@@ -199,3 +199,38 @@ def test_to_arrays_restore_round_trip(colony, tmp_path):
     assert back.fns is grid.fns
     again = back.allocate(jnp.asarray(r), jnp.asarray(alive))
     np.testing.assert_array_equal(np.asarray(again.idx), np.asarray(nbrs.idx))  # same pairs, in order
+
+
+def test_jitted_allocation_equals_jax_mds_allocate(colony):
+    """`NeighborGrid.allocate` with fixed sizes builds the list by one jitted update of an
+    empty list; jax-md's own (op-by-op) ``allocate`` is the reference: the same cell-list
+    capacity (1.5 × the fullest bin, topped up to the minimum) and the same pairs in the
+    same order, and then the same updates."""
+    grid, r, alive, _ = colony
+    r, alive = jnp.asarray(r), jnp.asarray(alive)
+    ref = grid.allocate(r, alive, min_cell_capacity=8)  # jax-md's allocate
+    got = grid.allocate(r, alive, min_cell_capacity=8, max_occupancy=16 * CAP)
+    assert got.cell_list_capacity == ref.cell_list_capacity
+    assert got.max_occupancy == 16 * CAP and not any(NeighborGrid.overflows(got))
+    m = int(np.sum(np.asarray(ref.idx[0]) < CAP))
+    assert np.array_equal(np.asarray(got.idx)[:, :m], np.asarray(ref.idx)[:, :m])
+    assert np.all(np.asarray(got.idx)[:, m:] == CAP)
+    moved = np.asarray(r) + 0.3 * np.random.default_rng(1).standard_normal(r.shape) * np.array([1, 1, 0])
+    pos = grid.positions(jnp.asarray(moved, r.dtype), alive)
+    a, b = ref.update(pos), got.update(pos)
+    k = int(np.sum(np.asarray(a.idx[0]) < CAP))
+    assert np.array_equal(np.asarray(a.idx)[:, :k], np.asarray(b.idx)[:, :k])
+
+
+def test_jax_md_imported_alone_still_imports_whole():
+    """`neighbors.jax_md_partition` imports jax_md.partition without jax_md's package
+    __init__ (seconds); a later ``import jax_md`` in the same process still reaches every
+    submodule (fresh interpreter, so nothing else has imported jax_md)."""
+    import subprocess
+    import sys
+
+    code = ("from biofilm_jax.sim.neighbors import jax_md_partition; p = jax_md_partition(); "
+            "import jax_md; from jax_md import simulate; assert p is jax_md.partition; "
+            "assert callable(jax_md.energy.soft_sphere) and callable(simulate.nve); print('ok')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
