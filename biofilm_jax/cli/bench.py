@@ -16,7 +16,7 @@ def _cmd_bench(args) -> int:
         raise ConfigError(f"--sizes {args.sizes!r} is not allowed: must be comma-separated cell counts") from None
     scene = load_scene(args.scene) if args.scene else None
     rows = bench(sizes=sizes, dtypes=args.dtypes.split(","), schemes=args.schemes.split(","), steps=args.steps,
-                 repeats=args.repeats, mode=args.mode, scene=scene)
+                 repeats=args.repeats, mode=args.mode, scene=scene, dt=args.dt_s)
     if args.json:
         print(json.dumps(rows, indent=2))
     return 0
@@ -31,6 +31,7 @@ def register(sub) -> None:
     p.add_argument("--steps", type=int, default=20, help="steps per timed chunk")
     p.add_argument("--repeats", type=int, default=5, help="timed chunks (median reported)")
     p.add_argument("--mode", default="quasi3d", choices=["quasi3d", "full3d"])
+    p.add_argument("--dt-s", type=float, help="time step (s); default: the config's (2 s quasi-3D)")
     p.add_argument("--json", action="store_true", help="also print the rows as JSON")
     p.set_defaults(func=_cmd_bench)
 
