@@ -55,6 +55,23 @@ def _print_summary(res, header):
         print(f"  run file           {res.path}")
 
 
+def _session(start, out: str, header) -> int:
+    """Run ``start()`` (a simulate or resume) with the progress bar; Ctrl-C and a failed
+    step end with one line saying what the run file holds and how to go on."""
+    compilation_cache()
+    try:
+        res = start()
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: {out} holds every frame up to the last one written; "
+              f"continue with: biofilm-jax resume {out}", file=sys.stderr)
+        return 130
+    except SimulationError as e:
+        print(f"biofilm-jax: error: {e}; {out} holds every frame before", file=sys.stderr)
+        return 1
+    _print_summary(res, header(res))
+    return 0
+
+
 def _cmd_run(args) -> int:
     from ..config import load_config
     from ..sim.run import simulate
@@ -64,38 +81,18 @@ def _cmd_run(args) -> int:
         overrides.append(f"run.seed={args.seed}")
     cfg = load_config(args.config, overrides)
     out = args.out or (os.path.splitext(os.path.basename(args.config))[0] + ".h5")
-    compilation_cache()
-    try:
-        res = simulate(cfg, out, progress=not args.quiet)
-    except KeyboardInterrupt:
-        print(f"\ninterrupted: {out} holds every frame up to the last one written; "
-              f"continue with: biofilm-jax resume {out}", file=sys.stderr)
-        return 130
-    except SimulationError as e:
-        print(f"biofilm-jax: error: {e}; {out} holds every frame before", file=sys.stderr)
-        return 1
-    _print_summary(res, f"run {cfg.source} ({cfg.mode}, {cfg.run.scheme}, dt = {cfg.run.dt:g} s)")
-    return 0
+    return _session(lambda: simulate(cfg, out, progress=not args.quiet), out,
+                    lambda res: f"run {cfg.source} ({cfg.mode}, {cfg.run.scheme}, dt = {cfg.run.dt:g} s)")
 
 
 def _cmd_resume(args) -> int:
+    from ..io import RunFile
     from ..sim.run import resume
 
-    if not os.path.exists(args.run):
-        print(f"biofilm-jax: error: {args.run}: no such run file", file=sys.stderr)
-        return 2
-    compilation_cache()
-    try:
-        res = resume(args.run, progress=not args.quiet,
-                     t_end=None if args.t_end_h is None else args.t_end_h * 3600.0)
-    except KeyboardInterrupt:
-        print(f"\ninterrupted: continue with: biofilm-jax resume {args.run}", file=sys.stderr)
-        return 130
-    except SimulationError as e:
-        print(f"biofilm-jax: error: {e}", file=sys.stderr)
-        return 1
-    _print_summary(res, f"resumed {args.run}")
-    return 0
+    RunFile(args.run)  # a missing or unreadable file: one line (errors.RunFileError) before any JAX work
+    t_end = None if args.t_end_h is None else args.t_end_h * 3600.0
+    return _session(lambda: resume(args.run, progress=not args.quiet, t_end=t_end), args.run,
+                    lambda res: f"resumed {args.run}")
 
 
 def register(sub) -> None:
