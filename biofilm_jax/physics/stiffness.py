@@ -86,23 +86,27 @@ def surface_hessian_zn(r, n, l, params):
 def surface_forces_and_hessian(r, n, l, params):
     """−∂E_s/∂z, −∂E_s/∂n_z and the PSD-clipped (z, n_z) Hessian of E_s (S8–S11), per cell.
 
-    E_s,i depends on r_i only through z_i and on n_i only through n_z,i, so
-    its forces are (0, 0, F_z) and (0, 0, G_z); one forward-over-reverse
-    pass (``jax.jacfwd`` of ``jax.grad``) gives them with the Hessian.
+    E_s,i depends on r_i only through z_i and on n_i only through n_z,i, so its forces
+    are (0, 0, F_z) and (0, 0, G_z), and the Hessian of the colony's total E_s with
+    respect to all (z, n_z) is block-diagonal: one linearization of its gradient
+    (forward over reverse, batched over the cells) evaluated along the two tangents
+    "every z up by one" and "every n_z up by one" gives every cell's 2×2 block.  (The
+    per-cell ``jax.hessian`` of `surface_hessian_zn`, the test's reference, costs ~5×
+    more: it vmaps a scalar program over the cells.)
 
     Shapes: r, n (N, 3); l (N,).  Returns (F_z, G_z, h_zz, h_zn, h_nn), each
     (N,): pN, pN·μm, pN/μm, pN, pN·μm.
     """
-    g = jax.grad(_surface_zn_energy(params))
+    def grad_zn(z, nz):
+        return jax.grad(lambda z, nz: jnp.sum(surface_energy(r.at[:, 2].set(z), n.at[:, 2].set(nz), l, params)),
+                        argnums=(0, 1))(z, nz)
 
-    def both(zn, ri, ni, li):
-        gi = g(zn, ri, ni, li)
-        return gi, gi
-
-    zn = jnp.stack([r[:, 2], n[:, 2]], -1)
-    H, grad = jax.vmap(jax.jacfwd(both, has_aux=True))(zn, r, n, l)
-    hzz, hzn, hnn = psd_2x2(H[:, 0, 0], H[:, 0, 1], H[:, 1, 1])
-    return -grad[:, 0], -grad[:, 1], hzz, hzn, hnn
+    (gz, gn), lin = jax.linearize(grad_zn, r[:, 2], n[:, 2])
+    one, zero = jnp.ones_like(l), jnp.zeros_like(l)
+    hzz, _ = lin(one, zero)   # ∂(g_z, g_n)/∂z
+    hzn, hnn = lin(zero, one)  # ∂(g_z, g_n)/∂n_z; h_nz = h_zn up to round-off (not used)
+    hzz, hzn, hnn = psd_2x2(hzz, hzn, hnn)
+    return -gz, -gn, hzz, hzn, hnn
 
 
 def _gn_weights(r, n, l, alive, params, pairs, closest):
