@@ -1,7 +1,9 @@
 """Command line: ``biofilm-jax <command> ...`` (host side; imports JAX lazily).
 
 One module per command group, each with ``register(subparsers)``; this module builds
-the parser from them and runs a command, printing any `errors.BiofilmError` as one line.
+the parser from them and runs a command, printing any `errors.BiofilmError` as one line
+(prefixed ``biofilm-jax:``, or the command's own ``error_prefix`` default, e.g.
+``biofilm-jax analyze``), exit status 2.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ def main(argv=None) -> int:
     try:
         return int(args.func(args) or 0)
     except BiofilmError as e:
-        print(f"biofilm-jax: error: {e}", file=sys.stderr)
+        print(f"{getattr(args, 'error_prefix', 'biofilm-jax')}: error: {e}", file=sys.stderr)
         return 2
 
 

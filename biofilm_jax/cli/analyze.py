@@ -20,7 +20,7 @@ from __future__ import annotations
 import json
 import sys
 
-from ..errors import BiofilmError, ConfigError
+from ..errors import ConfigError
 
 __all__ = ["register", "cmd_analyze"]
 
@@ -89,11 +89,8 @@ def cmd_analyze(args) -> int:
 
     from ..analysis import analyze_run, open_run
 
-    try:
-        open_run(args.run)
-        window, t_f = _check_args(args)
-    except BiofilmError as e:
-        return _error(str(e), 2)
+    open_run(args.run)  # RunFileError, and ConfigError below: one line by cli.main
+    window, t_f = _check_args(args)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")          # reported in the summary instead
         res = analyze_run(args.run, forces=not args.no_forces, fit_window=window, dr=args.dr,
@@ -136,4 +133,4 @@ def register(subparsers) -> None:
     p.add_argument("--t-f-min", type=float, default=None,
                    help="avalanche time cutoff t_f in minutes (default: measured)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the null models")
-    p.set_defaults(func=cmd_analyze)
+    p.set_defaults(func=cmd_analyze, error_prefix=_PROG)

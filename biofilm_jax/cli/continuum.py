@@ -72,12 +72,9 @@ def cmd_continuum(args) -> int:
     from ..config import load_continuum_config
     from ..models import continuum as C
 
+    cfg = load_continuum_config(args.config)  # ConfigError: one line by cli.main
     try:
-        cfg = load_continuum_config(args.config)
         res = C.run_continuum(cfg, keep_frames=bool(args.plot))
-    except C.ContinuumConfigError as e:
-        print(f"biofilm-jax continuum: error: {e}", file=sys.stderr)
-        return 2
     except RuntimeError as e:  # ContinuumError, or the solver's own (e.g. diffrax max_steps)
         print(f"biofilm-jax continuum: run failed: {e}", file=sys.stderr)
         return 1
@@ -148,7 +145,7 @@ def register(subparsers) -> None:
     p.add_argument("config", help="TOML config, e.g. configs/continuum_isobaric.toml")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--plot", metavar="FILE.png", help="write profiles and s(t) to FILE.png")
-    p.set_defaults(func=cmd_continuum)
+    p.set_defaults(func=cmd_continuum, error_prefix="biofilm-jax continuum")
 
     q = subparsers.add_parser(
         "continuum-phase", help="phase diagram of the continuum model (Suppl. Fig. 11)",

@@ -19,7 +19,7 @@ from __future__ import annotations
 import os
 import sys
 
-from ..errors import BiofilmError, ConfigError
+from ..errors import ConfigError
 
 __all__ = ["register", "cmd_render"]
 
@@ -61,11 +61,8 @@ def cmd_render(args) -> int:
     from ..viz import render
 
     path = args.run
-    try:
-        rf = open_run(path)
-        views, k = _check_args(args, rf)
-    except BiofilmError as e:
-        return _error(str(e), 2)
+    rf = open_run(path)  # RunFileError, and ConfigError below: one line by cli.main
+    views, k = _check_args(args, rf)
     picture = args.out is not None or args.movie is None
     try:
         if picture:
@@ -104,4 +101,4 @@ def register(subparsers) -> None:
                    help="views to draw, comma-separated (default: top,perspective for the "
                    "picture, top for the movie)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_render)
+    p.set_defaults(func=cmd_render, error_prefix=_PROG)

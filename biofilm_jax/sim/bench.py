@@ -11,7 +11,6 @@ listed contacts (`contacts`) and the prunes in the last chunk.
 
 from __future__ import annotations
 
-import dataclasses
 import time
 
 import numpy as np

@@ -34,9 +34,11 @@ def test_cli_json_and_error(tmp_path, capsys):
     assert (tmp_path / "a.png").stat().st_size > 1000
     bad = tmp_path / "bad.toml"
     bad.write_text("[continuum]\nbeta = 0\nxi = 0.5\nrho_t = 1.5\n")
-    args = parser.parse_args(["continuum", str(bad)])
-    assert args.func(args) == 2
+    from biofilm_jax.cli import main  # a handler raises ConfigError; cli.main prints it
+
+    assert main(["continuum", str(bad)]) == 2
     err = capsys.readouterr().err.strip()
+    assert err.startswith("biofilm-jax continuum: error:")
     assert "continuum.beta = 0" in err and "\n" not in err
     args = parser.parse_args(["continuum-phase", "--plot", "x.png"])
     assert args.func is continuum_cli.cmd_continuum_phase

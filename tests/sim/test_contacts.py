@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from biofilm_jax.errors import Status
-from biofilm_jax.sim.colony import StepOptions, new_carry, simulate_dense
+from biofilm_jax.sim.colony import new_carry, simulate_dense
 from biofilm_jax.sim.schemes import mechanics_forces
 from biofilm_jax.sim.scenes import packed_colony
 from biofilm_jax.config import parse_config
