@@ -17,8 +17,8 @@ import time
 import numpy as np
 
 from biofilm_jax.config import load_config
-from biofilm_jax.sim.run import StepTooLargeError, simulate
-from biofilm_jax.sim.integrate import NonFiniteStateError
+from biofilm_jax.errors import NonFiniteStateError, StepTooLargeError
+from biofilm_jax.sim.run import simulate
 
 
 def run(cfg, scheme, dt, tol=1e-3):
