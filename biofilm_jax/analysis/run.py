@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 
 import numpy as np
 
@@ -49,14 +48,7 @@ def open_run(path) -> RunFile:
       `RunFileError` when the file is missing, unreadable, not a biofilm_jax run file,
       or has no frames; the message starts with the path.
     """
-    if not os.path.isfile(path):
-        raise RunFileError(f"{path}: no such run file")
-    try:
-        rf = RunFile(path)
-    except (OSError, ValueError, KeyError) as e:
-        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise RunFileError(msg if msg.startswith(str(path))
-                           else f"{path}: not a readable run file ({msg})") from None
+    rf = RunFile(path)  # missing, unreadable, not a run file: io's RunFileError
     if rf.n_frames == 0:
         raise RunFileError(f"{path}: has no frames")
     return rf

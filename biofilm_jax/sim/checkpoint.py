@@ -12,6 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .colony import new_carry
+from .state import CellState
+
 __all__ = ["FRAME_FIELDS", "cells_dict", "events_dicts", "checkpoint", "restore", "BUFFER_SIZES"]
 
 #: The per-cell fields of a frame (and of a checkpoint's state).
@@ -53,9 +56,6 @@ def restore(arrays: dict, attrs: dict, dtype, dt: float):
     """The `colony.SimCarry` of a checkpoint (floats in ``dtype``); dt (s) is the config's
     step, the adaptive substep of checkpoints that predate it."""
     import jax.numpy as jnp
-
-    from .colony import new_carry
-    from .state import CellState
 
     cells = CellState(**{k: jnp.asarray(arrays[k], dtype) if arrays[k].dtype.kind == "f" else jnp.asarray(arrays[k])
                          for k in FRAME_FIELDS + ("alive",)})

@@ -43,11 +43,10 @@ from ..physics.growth import alpha_for_ids, daughter_positions, grow_length, nor
 from ..physics.surface import touches_surface
 from .contacts import DensePairs, ListedPairs, empty_contacts
 from .loops import repeated
-from .schemes import Scheme, SemiImplicit, mechanics_forces, mechanics_step, scheme_named
+from .schemes import Scheme, SemiImplicit, scheme_named
 from .state import CellState
 
-__all__ = ["Events", "StepOptions", "SimCarry", "new_carry", "mechanics_forces", "mechanics_step", "colony_step",
-           "run_chunk", "simulate_dense", "empty_events", "detached", "chunk_status", "MAX_MOVE"]
+__all__ = ["Events", "StepOptions", "SimCarry", "new_carry", "colony_step", "run_chunk", "simulate_dense", "empty_events", "detached", "chunk_status", "MAX_MOVE"]
 
 #: Largest displacement (in units of R) any point of a cell may make in one step: an
 #: unstable step grows geometrically and crosses it within a few steps, while the fast but

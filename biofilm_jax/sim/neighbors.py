@@ -198,9 +198,10 @@ class NeighborGrid:
         which it is static) is not recompiled for every new list.
         """
         pos = self.positions(r, alive)
-        cap = max(int(min_cell_capacity), int(self.fullest_bin(pos) * self.capacity_multiplier))
+        estimate = int(self.fullest_bin(pos) * self.capacity_multiplier)  # jax-md's own cell capacity
+        cap = max(int(min_cell_capacity), estimate)
         if max_occupancy is None:
-            nb = self.fns.allocate(pos, extra_capacity=cap - int(self.fullest_bin(pos) * self.capacity_multiplier))
+            nb = self.fns.allocate(pos, extra_capacity=cap - estimate)
             return dataclasses.replace(nb, cell_list_fn=self._cell_list_fn(nb.cell_list_fn))
         return _build(self.empty_list(pos.shape[0], cap, int(max_occupancy), pos.dtype), pos)
 

@@ -26,13 +26,19 @@ import dataclasses
 import math
 import time
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ..errors import NonFiniteStateError, Status, StepTooLargeError
+from ..physics.growth import alpha_for_ids
 from ..physics.surface import is_vertical, touches_surface
 from . import checkpoint
-from .colony import MAX_MOVE
+from .colony import MAX_MOVE, StepOptions, empty_events, new_carry, run_chunk
 from .integrate import first_nonfinite
+from .neighbors import NeighborGrid, contact_cutoff
+from .schemes import Adaptive, scheme_named
+from .state import make_state
 
 __all__ = ["simulate", "resume", "Run", "RunResult", "initial_carry", "summarize_cells", "StepTooLargeError",
            "NonFiniteStateError", "run_dtype"]
@@ -56,9 +62,6 @@ class RunResult:
 
 def run_dtype(name: str):
     """The JAX float dtype of a config's ``run.dtype`` (enables x64 for "float64")."""
-    import jax
-    import jax.numpy as jnp
-
     jax.config.update("jax_numpy_dtype_promotion", "standard")
     if name == "float64":
         jax.config.update("jax_enable_x64", True)
@@ -70,13 +73,6 @@ def initial_carry(cfg, dtype, capacity: int, key):
     """Founders (config [init]) in a carry of the given capacity: ``init.n_cells`` cells on
     a square lattice of pitch ``init.spacing`` at rest height R − δ0 (S13), horizontal,
     the first along x and the others at random in-plane angles."""
-    import jax
-    import jax.numpy as jnp
-
-    from ..physics.growth import alpha_for_ids
-    from .colony import new_carry
-    from .state import make_state
-
     p = cfg.params
     m = cfg.init.n_cells
     side = int(math.ceil(math.sqrt(m)))
@@ -124,12 +120,6 @@ class Run:
     """
 
     def __init__(self, cfg, dtype=None, key=None):
-        import jax
-
-        from .colony import StepOptions
-        from .neighbors import contact_cutoff
-        from .schemes import scheme_named
-
         self.cfg = cfg
         self.dtype = run_dtype(cfg.run.dtype) if dtype is None else dtype
         self.key = jax.random.PRNGKey(cfg.run.seed) if key is None else key
@@ -162,8 +152,6 @@ class Run:
 
     def restore(self, arrays: dict, attrs: dict):
         """The carry, buffer sizes and grid of a checkpoint (`checkpoint.checkpoint`)."""
-        from .neighbors import NeighborGrid
-
         carry = checkpoint.restore(arrays, attrs, self.dtype, self.dt)
         for name in checkpoint.BUFFER_SIZES:
             if name in attrs:
@@ -176,8 +164,6 @@ class Run:
     # --- neighbour lists ---------------------------------------------------------
     def regrid(self, carry):
         """A new grid (box, parking lattice) for the carry's capacity and extent."""
-        from .neighbors import NeighborGrid
-
         c = carry.cells
         xy = np.asarray(c.r)[np.asarray(c.alive), :2]
         self.grid = NeighborGrid.build(xy, c.capacity, self.cutoff, JAXMD_SKIN, centre=self.centre)
@@ -187,10 +173,6 @@ class Run:
     def allocate(self, carry):
         """A jax-md list for the state; buffer sizes are fixed multiples of the capacity,
         so that a run compiles once per capacity (and per buffer growth)."""
-        import jax.numpy as jnp
-
-        from .neighbors import NeighborGrid
-
         c = carry.cells
         N = c.capacity
         while True:  # pairs_per_slot: at least 4/3 of the pairs found, doubled until so
@@ -208,10 +190,6 @@ class Run:
     # --- chunks --------------------------------------------------------------------
     def chunk(self, carry, n_steps: int):
         """(carry, pairs) after n_steps steps at the current buffer sizes (no checks)."""
-        import jax.numpy as jnp
-
-        from .colony import run_chunk
-
         return run_chunk(carry, self.nbrs, self.origin, self.park, jnp.asarray(self.skin, self.dtype),
                          self.params, jnp.asarray(self.dt, self.dtype), self.key, n_steps, self.opts,
                          self.contacts_per_slot * carry.cells.capacity)
@@ -223,10 +201,9 @@ class Run:
     def advance(self, carry, n_steps: int):
         """The carry n_steps later, every buffer grown as needed (nothing dropped), the
         failures raised (`check`).  Keeps the jax-md list for the next chunk."""
-        import jax.numpy as jnp
-
         start = dataclasses.replace(carry, status=jnp.zeros_like(carry.status),
-                                    max_move=jnp.zeros_like(carry.max_move), events=_empty_like(carry.events))
+                                    max_move=jnp.zeros_like(carry.max_move),
+                                    events=empty_events(carry.events.div_t.shape[0], self.dtype))
         while True:
             new, ps = self.chunk(start, n_steps)
             status = Status(int(new.status))
@@ -240,17 +217,15 @@ class Run:
     def _grow(self, start, new, ps, status):
         """The chunk's start state with the first overflowed buffer grown (in the order
         cell slots, event buffers, neighbour list, contact list), to be redone."""
-        from .neighbors import NeighborGrid
-
         E = start.events.div_t.shape[0]
         if status & Status.CELL_SLOTS:
             cap = _grown_capacity(start.cells.capacity, int(np.sum(np.asarray(start.cells.alive))))
             start = dataclasses.replace(start, cells=start.cells.with_capacity(cap),
-                                        events=_empty_events(max(E, cap), self.dtype))
+                                        events=empty_events(max(E, cap), self.dtype))
             self.regrid(start)
         elif status & Status.EVENT_BUFFER:
             nd, nr = int(new.events.n_div), int(new.events.n_rem)
-            start = dataclasses.replace(start, events=_empty_events(2 * max(nd, nr, E), self.dtype))
+            start = dataclasses.replace(start, events=empty_events(2 * max(nd, nr, E), self.dtype))
         elif status & Status.NEIGHBOR_LIST:
             cells_over, pairs_over = NeighborGrid.overflows(ps.nbrs)
             if cells_over:
@@ -297,16 +272,6 @@ class Run:
                     "stiffest mode, or cells overlap too much")
             carry = new
         raise NonFiniteStateError(f"non-finite state in the chunk starting at t = {float(start.t):g} s")
-
-
-def _empty_events(size, dtype):
-    from .colony import empty_events
-
-    return empty_events(size, dtype)
-
-
-def _empty_like(ev):
-    return _empty_events(ev.div_t.shape[0], ev.div_t.dtype)
 
 
 class _Progress:
@@ -363,7 +328,7 @@ def _result(out, carry, cells, run, wall0) -> RunResult:
     summary = summarize_cells(cells, float(run.cfg.params.R))
     summary.update(t=float(carry.t), n_removed=int(carry.n_removed), n_divisions=int(carry.n_divisions),
                    capacity=int(carry.cells.capacity))
-    if run.cfg.run.scheme == "adaptive":
+    if isinstance(run.opts.scheme, Adaptive):
         summary["substeps"] = int(carry.n_substeps)
     summary["wall_time_s"] = wall = time.perf_counter() - wall0
     return RunResult(path=str(out) if out else None, t=float(carry.t), cells=cells, summary=summary,

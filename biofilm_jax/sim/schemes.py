@@ -36,7 +36,7 @@ from .contacts import centre_line_move
 from .state import CellState
 
 __all__ = ["Scheme", "Euler", "SemiImplicit", "Adaptive", "SCHEMES", "scheme_named", "Advance",
-           "mechanics_forces", "mechanics_step"]
+           "mechanics_forces"]
 
 
 class Advance(NamedTuple):
@@ -235,15 +235,3 @@ def scheme_named(name: str, **options) -> Scheme:
     cls = SCHEMES[name]
     fields = {f.name for f in dataclasses.fields(cls)}
     return cls(**{k: v for k, v in options.items() if k in fields})
-
-
-def mechanics_step(cells: CellState, pairs, params, dt, scheme: Scheme | str):
-    """Positions and orientations after one fixed step of `scheme` (`Euler` or
-    `SemiImplicit`, or their names) on the given pairs.
-
-    Returns (r, n, move) with move (N,) the largest displacement of any point
-    of each cell (μm; 0 for empty slots).
-    """
-    if isinstance(scheme, str):
-        scheme = scheme_named(scheme)
-    return scheme.displace(cells, pairs, params, dt)

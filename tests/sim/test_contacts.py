@@ -1,6 +1,6 @@
 """The stepper's fast paths against the plain definitions they replace.
 
-* `colony.mechanics_forces` (closest points once, surface forces and Hessian
+* `schemes.mechanics_forces` (closest points once, surface forces and Hessian
   in one pass) gives the forces of `energy.generalized_forces` (``jax.grad``
   of the total energy S16) and the Gauss–Newton blocks of a per-pair numpy
   sum of φ''(δ) u uᵀ, u = (ê, s ê), φ(δ) = E0 R^{1/2} δ^{5/2} (so
