@@ -42,7 +42,7 @@ from ..physics.energy import all_pairs
 from ..physics.growth import alpha_for_ids, daughter_positions, grow_length, normal_by_id
 from ..physics.surface import touches_surface
 from .contacts import DensePairs, ListedPairs, empty_contacts
-from .loops import repeated
+from .loops import any_member, repeated
 from .schemes import Scheme, SemiImplicit, scheme_named
 from .state import CellState
 
@@ -62,11 +62,14 @@ class StepOptions:
       mode: "quasi3d" removes detached cells, "full3d" keeps them.
       scheme: a `schemes.Scheme` (or its name: "semi_implicit", "euler", "adaptive").
       division_angle_sd: s.d. (rad) of a random in-plane turn of each daughter.
+      batch_axis: the name of the vmapped axis of a batch of colonies (`batch`), over
+        which the step's skip conditions are ORed (`loops.any_member`); None: one colony.
     """
 
     mode: str = "quasi3d"
     scheme: Scheme = SemiImplicit()
     division_angle_sd: float = 0.0
+    batch_axis: str | None = None
 
     def __post_init__(self):
         if isinstance(self.scheme, str):
@@ -237,7 +240,7 @@ def colony_step(carry: SimCarry, ps, params, dt, key, opts: StepOptions):
         def no_removal(ev, ps):  # nothing left the surface: the lists hold live cells only
             return c.alive, ev, ps, jnp.int32(0)
 
-        any_gone = jnp.any(c.alive & detached(r, n, c.l, params.R))
+        any_gone = any_member(jnp.any(c.alive & detached(r, n, c.l, params.R)), opts.batch_axis)
         alive, ev, ps, n_gone = jax.lax.cond(any_gone, remove, no_removal, ev, ps)
         n_removed = n_removed + n_gone
     l = jnp.where(alive, grow_length(c.l, c.alpha, dt, params.R), c.l)
@@ -251,7 +254,7 @@ def colony_step(carry: SimCarry, ps, params, dt, key, opts: StepOptions):
         return grown, ev, ps, jnp.int32(0), jnp.int32(0)
 
     # most steps divide no cell: skip the slot search, the id-keyed draws and the pair update
-    any_dividing = jnp.any(alive & (l >= params.l_div))
+    any_dividing = any_member(jnp.any(alive & (l >= params.l_div)), opts.batch_axis)
     cells, ev, ps, n_new, div_status = jax.lax.cond(any_dividing, divide, no_division, ev, ps)
     return SimCarry(cells=cells, t=t, next_id=carry.next_id + 2 * n_new, n_removed=n_removed,
                     n_divisions=carry.n_divisions + n_new, status=status | div_status,
@@ -295,7 +298,7 @@ def run_chunk(carry: SimCarry, nbrs, origin, park, skin, params, dt, key, n_step
     """
     N = carry.cells.capacity
     ps = ListedPairs(nbrs=nbrs, contacts=empty_contacts(N, contact_size, carry.cells.r.dtype),
-                     origin=origin, park=park, skin=skin)
+                     origin=origin, park=park, skin=skin, batch_axis=opts.batch_axis)
     ps = dataclasses.replace(ps, nbrs=dataclasses.replace(
         nbrs, reference_position=ps.positions(carry.cells) + 1e6))  # force a rebuild
     step = lambda state: colony_step(*state, params, dt, key, opts)  # noqa: E731

@@ -49,6 +49,7 @@ import jax.numpy as jnp
 
 from ..physics.energy import gather_pairs
 from ..physics.geometry import closest_separation
+from .loops import any_member
 from .neighbors import box_positions
 
 __all__ = ["ContactList", "centre_line_move", "empty_contacts", "segment_distances", "prune", "needs_prune",
@@ -247,6 +248,8 @@ class ListedPairs(PairSource):
       origin: (2,) offset of the colony in jax-md's box; park: (N, 2) parking
         positions of empty slots (see `neighbors`).
       skin: μm, the contact list's skin s.
+      batch_axis: static; in a batch of colonies (`batch`), the vmapped axis over which
+        the re-prune condition is ORed (`loops.any_member`).
     """
 
     nbrs: Any
@@ -254,6 +257,7 @@ class ListedPairs(PairSource):
     origin: Any
     park: Any
     skin: Any
+    batch_axis: str | None = dataclasses.field(default=None, metadata={"static": True})
 
     def positions(self, cells):
         """(N, 2) positions of the cells in jax-md's box (`neighbors.box_positions`)."""
@@ -269,7 +273,7 @@ class ListedPairs(PairSource):
             cl = dataclasses.replace(cl, overflow=cl.overflow | s.contacts.overflow)
             return dataclasses.replace(s, nbrs=nbrs, contacts=cl)
 
-        s = jax.lax.cond(needs_prune(self.contacts, cells, self.skin), redo, lambda s: s, self)
+        s = jax.lax.cond(any_member(needs_prune(self.contacts, cells, self.skin), self.batch_axis), redo, lambda s: s, self)
         return s, s.contacts.pairs
 
     def dropped(self, alive):

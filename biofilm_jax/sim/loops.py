@@ -13,7 +13,24 @@ from typing import Callable
 
 import jax
 
-__all__ = ["repeated", "trajectory"]
+__all__ = ["repeated", "trajectory", "any_member"]
+
+
+def any_member(flag, axis: str | None):
+    """A step's skip condition (a bool scalar, e.g. "some cell divides") in a batch.
+
+    Under ``jax.vmap`` a ``lax.cond`` whose predicate differs between members becomes a
+    ``select`` that runs *both* branches for every member, every step; ORed over the
+    members of the vmapped ``axis`` (``lax.psum``, an unbatched value) it stays a real
+    branch, taken for the whole batch when any member needs it (both branches give the
+    same result for a member that does not, so only round-off changes).  ``axis=None``
+    (a single run): ``flag`` itself.
+    """
+    if axis is None:
+        return flag
+    import jax.numpy as jnp
+
+    return jax.lax.psum(jnp.asarray(flag, jnp.int32), axis) > 0
 
 
 def repeated(step: Callable, n_steps: int) -> Callable:

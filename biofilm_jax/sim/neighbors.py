@@ -96,6 +96,19 @@ def _build(empty, pos):
 _BUILD = None
 
 
+def _build_batch(empty, pos):
+    """``empty.update(pos[k])`` for every member k of pos (B, N, 2), jitted and vmapped."""
+    global _BUILD_BATCH
+    if _BUILD_BATCH is None:
+        import jax
+
+        _BUILD_BATCH = jax.jit(jax.vmap(lambda x, nb: nb.update(x), in_axes=(0, None)))
+    return _BUILD_BATCH(pos, empty)
+
+
+_BUILD_BATCH = None
+
+
 def contact_cutoff(R: float, l_max: float) -> float:
     """Largest centre distance at which two cells of length ≤ l_max can touch (μm)."""
     return 2.0 * R + l_max
@@ -205,6 +218,21 @@ class NeighborGrid:
             return dataclasses.replace(nb, cell_list_fn=self._cell_list_fn(nb.cell_list_fn))
         return _build(self.empty_list(pos.shape[0], cap, int(max_occupancy), pos.dtype), pos)
 
+    def allocate_batch(self, r, alive, min_cell_capacity: int, max_occupancy: int):
+        """One jax-md list per member of a batch, all with the same buffer sizes (host side).
+
+        r: (B, N, 3), alive: (B, N).  The cell list holds the most any member needs (the
+        rule of `allocate`), so that the lists stack into one pytree with a leading batch
+        axis, built by one vmapped update (`_build_batch`); check ``did_buffer_overflow``
+        (`overflows` ORs it over the members).
+        """
+        import jax.numpy as jnp
+
+        pos = jnp.stack([self.positions(r[k], alive[k]) for k in range(len(r))])
+        fullest = max(self.fullest_bin(p) for p in np.asarray(pos))
+        cap = max(int(min_cell_capacity), int(fullest * self.capacity_multiplier))
+        return _build_batch(self.empty_list(pos.shape[1], cap, int(max_occupancy), pos.dtype), pos)
+
     def _cell_list_fn(self, made=None):
         """jax-md's cell-list functions of this layout, one object per layout."""
         key = (tuple(self.box.tolist()), self.cutoff, self.skin, self.capacity_multiplier)
@@ -236,10 +264,11 @@ class NeighborGrid:
 
     @staticmethod
     def overflows(nbrs) -> tuple[bool, bool]:
-        """(cell list overflowed, pair buffer overflowed) of a jax-md list (host side)."""
+        """(cell list overflowed, pair buffer overflowed) of a jax-md list (host side);
+        of any member, for the stacked lists of a batch."""
         PEC = jax_md_partition().PartitionErrorCode
 
-        code = int(nbrs.error.code)
+        code = int(np.bitwise_or.reduce(np.asarray(nbrs.error.code, np.int64).ravel()))
         return bool(code & PEC.CELL_LIST_OVERFLOW), bool(code & PEC.NEIGHBOR_LIST_OVERFLOW)
 
     def outgrown(self, xy_alive: np.ndarray) -> bool:

@@ -11,7 +11,7 @@ steps of a `Run`:
 * `Run.check` — raise on a failure bit: NaN/Inf (the chunk is replayed step by step to
   name the first bad step, the quantity and the cell id), a cell moved more than
   `colony.MAX_MOVE`·R in one step, an adaptive step that missed its tolerance;
-* `_write` — the frame, the events and (every ``checkpoint_every`` frames) a checkpoint
+* `write_chunk` — the frame, the events and (every ``checkpoint_every`` frames) a checkpoint
   (`checkpoint`) to the HDF5 run file, flushed.
 
 Resuming (`resume`) restores the checkpoint — state, capacity, neighbour
@@ -142,11 +142,14 @@ class Run:
         self.nbrs = self.origin = self.park = None  # the jax-md list and its layout (device)
 
     # --- the first carry -------------------------------------------------------
+    def founder_capacity(self) -> int:
+        """The initial capacity: ``run.capacity``, or the power of two ≥ 2 × founders (≥ 64)."""
+        m = self.cfg.init.n_cells
+        return self.cfg.run.capacity or max(64, 1 << int(math.ceil(math.log2(2 * m))))
+
     def founders(self):
         """The carry of the config's founders, at the initial capacity, with a grid."""
-        m = self.cfg.init.n_cells
-        capacity = self.cfg.run.capacity or max(64, 1 << int(math.ceil(math.log2(2 * m))))
-        carry = initial_carry(self.cfg, self.dtype, capacity, self.key)
+        carry = initial_carry(self.cfg, self.dtype, self.founder_capacity(), self.key)
         self.regrid(carry)
         return carry
 
@@ -174,11 +177,15 @@ class Run:
         """A jax-md list for the state; buffer sizes are fixed multiples of the capacity,
         so that a run compiles once per capacity (and per buffer growth)."""
         c = carry.cells
-        N = c.capacity
-        while True:  # pairs_per_slot: at least 4/3 of the pairs found, doubled until so
-            nb = self.grid.allocate(c.r, c.alive, min_cell_capacity=self.cell_capacity,
-                                    max_occupancy=self.pairs_per_slot * N)
-            occ = int(np.sum(np.asarray(nb.idx[0]) < N))
+        self._allocate(lambda occupancy: self.grid.allocate(c.r, c.alive, min_cell_capacity=self.cell_capacity,
+                                                            max_occupancy=occupancy), c.capacity)
+
+    def _allocate(self, build, N: int):
+        """Keep ``build(max_occupancy)`` — one list, or a batch's stacked lists — with
+        ``pairs_per_slot`` at least 4/3 of the pairs found in every list (doubled until so)."""
+        while True:
+            nb = build(self.pairs_per_slot * N)
+            occ = int(np.max(np.sum(np.asarray(nb.idx)[..., 0, :] < N, axis=-1)))
             if not NeighborGrid.overflows(nb)[1] and occ <= 0.75 * self.pairs_per_slot * N:
                 break
             self.pairs_per_slot *= 2
@@ -201,9 +208,7 @@ class Run:
     def advance(self, carry, n_steps: int):
         """The carry n_steps later, every buffer grown as needed (nothing dropped), the
         failures raised (`check`).  Keeps the jax-md list for the next chunk."""
-        start = dataclasses.replace(carry, status=jnp.zeros_like(carry.status),
-                                    max_move=jnp.zeros_like(carry.max_move),
-                                    events=empty_events(carry.events.div_t.shape[0], self.dtype))
+        start = self.chunk_start(carry)
         while True:
             new, ps = self.chunk(start, n_steps)
             status = Status(int(new.status))
@@ -214,28 +219,48 @@ class Run:
         self.nbrs = ps.nbrs
         return new
 
+    def chunk_start(self, carry):
+        """The carry with a clear status word, max_move and event buffers: a chunk's start."""
+        return dataclasses.replace(carry, status=jnp.zeros_like(carry.status), max_move=jnp.zeros_like(carry.max_move),
+                                   events=empty_events(carry.events.div_t.shape[0], self.dtype))
+
+    @staticmethod
+    def _carries(starts: list):
+        """What `regrid` and `allocate` take: the one carry of a run (a batch: the list)."""
+        return starts[0]
+
     def _grow(self, start, new, ps, status):
-        """The chunk's start state with the first overflowed buffer grown (in the order
-        cell slots, event buffers, neighbour list, contact list), to be redone."""
-        E = start.events.div_t.shape[0]
+        """The chunk's start state with the first overflowed buffer grown, to be redone."""
+        return self.grow_buffers([start], [new.events], ps.nbrs, status)[0]
+
+    def grow_buffers(self, starts: list, events: list, nbrs, status) -> list:
+        """The start states of a chunk with the first overflowed buffer grown (in the order
+        cell slots, event buffers, neighbour list, contact list) — for one run or the
+        members of a batch (`batch.Batch`), which share every buffer size.
+
+        ``events``: the chunk's `colony.Events` (of the members that overflowed);
+        ``nbrs``: its jax-md list(s).  Regrids/re-allocates through ``self``.
+        """
+        E = starts[0].events.div_t.shape[0]
         if status & Status.CELL_SLOTS:
-            cap = _grown_capacity(start.cells.capacity, int(np.sum(np.asarray(start.cells.alive))))
-            start = dataclasses.replace(start, cells=start.cells.with_capacity(cap),
-                                        events=empty_events(max(E, cap), self.dtype))
-            self.regrid(start)
+            n_alive = max(int(np.sum(np.asarray(s.cells.alive))) for s in starts)
+            cap = _grown_capacity(starts[0].cells.capacity, n_alive)
+            starts = [dataclasses.replace(s, cells=s.cells.with_capacity(cap), events=empty_events(max(E, cap), self.dtype))
+                      for s in starts]
+            self.regrid(self._carries(starts))
         elif status & Status.EVENT_BUFFER:
-            nd, nr = int(new.events.n_div), int(new.events.n_rem)
-            start = dataclasses.replace(start, events=empty_events(2 * max(nd, nr, E), self.dtype))
+            size = 2 * max([E] + [max(int(ev.n_div), int(ev.n_rem)) for ev in events])
+            starts = [dataclasses.replace(s, events=empty_events(size, self.dtype)) for s in starts]
         elif status & Status.NEIGHBOR_LIST:
-            cells_over, pairs_over = NeighborGrid.overflows(ps.nbrs)
+            cells_over, pairs_over = NeighborGrid.overflows(nbrs)
             if cells_over:
                 self.cell_capacity = int(1.5 * self.cell_capacity)
             if pairs_over:
                 self.pairs_per_slot *= 2
-            self.allocate(start)
+            self.allocate(self._carries(starts))
         else:  # Status.CONTACT_LIST
             self.contacts_per_slot *= 2
-        return start
+        return starts
 
     def check(self, start, new, n_steps: int):
         """Raise the typed error of the chunk's first failure bit, if any."""
@@ -299,7 +324,7 @@ class _Progress:
         self.bar.close()
 
 
-def _new_writer(out, cfg, carry):
+def new_writer(out, cfg, carry):
     """A fresh run file holding the config and frame 0 (None when ``out`` is None)."""
     if not out:
         return None
@@ -312,7 +337,7 @@ def _new_writer(out, cfg, carry):
     return writer
 
 
-def _write(writer, carry, cells, run, with_checkpoint: bool):
+def write_chunk(writer, carry, cells, run, with_checkpoint: bool):
     """The chunk's events and its last frame (and a checkpoint) into the run file, flushed."""
     div, rem = checkpoint.events_dicts(carry.events)
     writer.write_events(div, rem)
@@ -357,7 +382,7 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
     run = Run(cfg)
     if resume_from is None:
         carry, frame0 = run.founders(), 0
-        writer = _new_writer(out, cfg, carry)
+        writer = new_writer(out, cfg, carry)
     else:
         arrays, attrs, frame0, writer = resume_from
         carry = run.restore(arrays, attrs)
@@ -372,7 +397,7 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
             cells = checkpoint.cells_dict(carry.cells)
             if writer:
                 every = cfg.run.checkpoint_every
-                _write(writer, carry, cells, run, (frame + 1 - frame0) % every == 0 or frame + 1 == run.n_frames)
+                write_chunk(writer, carry, cells, run, (frame + 1 - frame0) % every == 0 or frame + 1 == run.n_frames)
             if run.grid.outgrown(cells["r"][:, :2]):
                 run.regrid(carry)
             bar.show(carry, cells)
