@@ -170,7 +170,8 @@ def viewer_data(path, every: int = 1, pressure: bool = True) -> dict:
                   "t_birth": _b64([tb[i] for i in ids], "<f4"),
                   "clade": _b64([clade.get(int(i), 0) for i in ids], "<i4")},
         "colors": dict(render.COLORS), "lut": _lut("viridis"),
-        "palette": _lut("tab20", 20),
+        "palette": [c for i, c in enumerate(_lut("tab20", 20)) if i % 2 == 0]
+                   + [c for i, c in enumerate(_lut("tab20", 20)) if i % 2],   # tab10 first
         "ranges": {"age": [0.0, float(max(age_h.max(), 1e-6))],
                    "pressure": [0.0, float(max(np.percentile(p_all, 99), 1e-6))
                                 if len(p_all) else 1.0]},
@@ -267,7 +268,7 @@ button, select { font: inherit; }
     <option value="age">age</option>
     <option value="lineage">lineage</option>
   </select></label>
-  <span style="opacity:.6">three.js @VERSION@</span>
+  <span style="opacity:.6">three.js @VERSION@<span id="glnote"></span></span>
 </div>
 <script type="application/json" id="data">@DATA@</script>
 <script type="text/plain" id="src-three">@THREE@</script>
@@ -311,6 +312,16 @@ function colourKey(D, mode) {
     `</div>${lo.toFixed(1)} … ${hi.toFixed(1)} ${unit}`;
 }
 
+function softwareGL() {
+  // a software rasteriser (SwiftShader, llvmpipe): no MSAA and coarser meshes keep it smooth
+  try {
+    const gl = document.createElement("canvas").getContext("webgl2");
+    const ext = gl && gl.getExtension("WEBGL_debug_renderer_info");
+    const name = ext ? String(gl.getParameter(ext.UNMASKED_RENDERER_WEBGL)) : "";
+    return /swiftshader|llvmpipe|softpipe|software/i.test(name);
+  } catch (e) { return false; }
+}
+
 export function start(THREE, OrbitControls, D) {
   const rows = { r: decode(D.rows.r, Float32Array), n: decode(D.rows.n, Float32Array),
     l: decode(D.rows.l, Float32Array), cell: decode(D.rows.cell, Int32Array),
@@ -319,8 +330,11 @@ export function start(THREE, OrbitControls, D) {
     tb: decode(D.cells.t_birth, Float32Array), clade: decode(D.cells.clade, Int32Array) };
   const F = D.times.length, cap = Math.max(1, ...D.counts);
   const canvas = $("view");
-  const renderer = new THREE.WebGLRenderer({ canvas, antialias: true });
-  renderer.setPixelRatio(window.devicePixelRatio);
+  const soft = softwareGL(), seg = soft ? 10 : 16;
+  const renderer = new THREE.WebGLRenderer({ canvas, antialias: !soft });
+  renderer.setPixelRatio(Math.min(window.devicePixelRatio, 2));
+  document.body.dataset.gl = soft ? "software" : "hardware";
+  if (soft) $("glnote").textContent = " · software GL: no antialiasing";
   const scene = new THREE.Scene();
   scene.background = new THREE.Color("#1b1b1f");
   const span = Math.max(D.span, 4 * D.R), [cx, cy] = D.centre;
@@ -338,8 +352,8 @@ export function start(THREE, OrbitControls, D) {
   plane.position.set(cx, cy, 0);
   scene.add(plane);
   const mat = new THREE.MeshLambertMaterial({ color: 0xffffff });
-  const cyl = new THREE.InstancedMesh(new THREE.CylinderGeometry(D.R, D.R, 1, 18, 1, true), mat, cap);
-  const tips = new THREE.InstancedMesh(new THREE.SphereGeometry(D.R, 18, 10), mat, 2 * cap);
+  const cyl = new THREE.InstancedMesh(new THREE.CylinderGeometry(D.R, D.R, 1, seg, 1, true), mat, cap);
+  const tips = new THREE.InstancedMesh(new THREE.SphereGeometry(D.R, seg, seg * 0.6), mat, 2 * cap);
   for (const m of [cyl, tips]) {
     m.frustumCulled = false;
     m.instanceMatrix.setUsage(THREE.DynamicDrawUsage);
@@ -348,11 +362,13 @@ export function start(THREE, OrbitControls, D) {
   }
   const lut = D.lut.map((c) => new THREE.Color(c)), pal = D.palette.map((c) => new THREE.Color(c));
   const cV = new THREE.Color(D.colors.vertical), cH = new THREE.Color(D.colors.horizontal);
-  const state = { k: 0, mode: D.initial_color, timer: null, drawMs: 0 };
+  const state = { k: 0, mode: D.initial_color, timer: null, drawMs: 0, sel: -1 };
+  const cSel = new THREE.Color("#ffffff");
   const ramp = (x) => lut[Math.max(0, Math.min(lut.length - 1, Math.round(x * (lut.length - 1))))];
 
   function colourOf(j) {
     const m = state.mode, c = rows.cell[j];
+    if (c === state.sel) return cSel;
     if (m === "pressure" && rows.p) return ramp(rows.p[j] / D.ranges.pressure[1]);
     if (m === "age") return ramp((D.times[state.k] - cells.tb[c]) / 3600 / D.ranges.age[1]);
     if (m === "lineage") return pal[cells.clade[c] % pal.length];
@@ -393,6 +409,7 @@ export function start(THREE, OrbitControls, D) {
   function setFrame(k) {
     const t0 = performance.now();
     state.k = Math.max(0, Math.min(F - 1, k | 0));
+    state.sel = -1;
     place(); recolour();
     const m = D.counts[state.k];
     $("time").textContent = `t = ${(D.times[state.k] / 3600).toFixed(2)} h`;
@@ -421,7 +438,7 @@ export function start(THREE, OrbitControls, D) {
     ndc.set(((x - b.left) / b.width) * 2 - 1, -((y - b.top) / b.height) * 2 + 1);
     ray.setFromCamera(ndc, camera);
     const hit = ray.intersectObjects([cyl, tips], false)[0];
-    if (!hit) { $("info").style.display = "none"; return null; }
+    if (!hit) { $("info").style.display = "none"; state.sel = -1; recolour(); draw(); return null; }
     const i = hit.object === cyl ? hit.instanceId : hit.instanceId >> 1;
     const j = D.offsets[state.k] + i, c = rows.cell[j];
     $("info").innerHTML = `<b>cell ${cells.id[c]}</b><br>parent ${cells.parent[c]}<br>` +
@@ -429,6 +446,7 @@ export function start(THREE, OrbitControls, D) {
       `length ℓ = ${rows.l[j].toFixed(2)} μm` +
       (rows.p ? `<br>pressure ${rows.p[j].toFixed(2)} pN/μm` : "");
     $("info").style.display = "block";
+    state.sel = c; recolour(); draw();
     return cells.id[c];
   }
 
