@@ -15,7 +15,8 @@ at least `LINEAGE_FOUNDERS` cells share a colour).
 Self-contained: three.js (vendored in ``viz/vendor``, MIT, see its README) and the app
 are inlined; the ES modules are loaded from ``blob:`` URLs made by an inline script, so
 the page works from a ``file://`` URL with no network.  The frames are stored once as
-little-endian float32 / int32 arrays in base64 (about 45 bytes per cell and frame).
+little-endian float32 / int32 arrays in base64 (about 53 bytes per cell and frame;
+the default 10-h run, 121 frames: 2.5 MB, three.js 0.7 MB of it).
 
 Units: μm, s (times shown in h).  Bad arguments raise `ConfigError`, bad run files
 `RunFileError` (`biofilm_jax.errors`).

@@ -16,8 +16,9 @@ series (host side: numpy + the ``vtk`` package, imported only inside the functio
   so that ParaView's Glyph filter (orientation array ``orientation``, scale array
   ``glyph_scale``, see docs/viewer.md) draws the cells;
 * with ``capsules=True`` also ``RUN_capsules_{k:05d}.vtp`` — each cell tessellated as a
-  spherocylinder (`biofilm_jax.viz.render.capsule_mesh`; quads with smooth point
-  normals), the same arrays as cell data of every quad plus ``cell`` (row in the frame);
+  spherocylinder (`biofilm_jax.viz.render.capsule_mesh`; quads, float32 vertices with
+  smooth point normals), the same arrays as cell data of every quad plus ``cell`` (row
+  in the frame);
 * ``RUN.pvd`` (and ``RUN_capsules.pvd``) — ParaView's time-series index: one
   ``<DataSet timestep="t" file="…"/>`` per frame, t the frame's time in s.
 
@@ -88,10 +89,10 @@ def _add_arrays(V, data, fields: dict, repeat: int = 1):
         data.AddArray(va)
 
 
-def _polydata(V, points, offsets, conn, kind: str):
+def _polydata(V, points, offsets, conn, kind: str, dtype=np.float64):
     pd = V["PolyData"]()
     pts = V["Points"]()
-    pts.SetData(V["np"].numpy_to_vtk(np.ascontiguousarray(points, dtype=np.float64), deep=True))
+    pts.SetData(V["np"].numpy_to_vtk(np.ascontiguousarray(points, dtype=dtype), deep=True))
     pd.SetPoints(pts)
     cells = V["CellArray"]()
     cells.SetData(V["np"].numpy_to_vtkIdTypeArray(np.asarray(offsets, np.int64), deep=True),
@@ -124,8 +125,9 @@ def capsule_polydata(frame: dict, R: float, pressure=None, n_around: int = 12, n
     s = np.clip(np.einsum("ij,ij->i", pts - r[cell], n[cell]), -0.5 * l[cell], 0.5 * l[cell])
     normal = pts - (r[cell] + s[:, None] * n[cell])
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
-    pd = _polydata(V, pts, np.arange(0, 4 * M * Q + 1, 4), np.arange(4 * M * Q), "polys")
-    vn = V["np"].numpy_to_vtk(np.ascontiguousarray(normal), deep=True)
+    pd = _polydata(V, pts, np.arange(0, 4 * M * Q + 1, 4), np.arange(4 * M * Q), "polys",
+                   dtype=np.float32)                                  # a picture: float32
+    vn = V["np"].numpy_to_vtk(np.ascontiguousarray(normal, dtype=np.float32), deep=True)
     vn.SetName("Normals")
     pd.GetPointData().SetNormals(vn)
     fields = dict(_cell_fields(frame, R, pressure), cell=np.arange(M, dtype=np.int64))

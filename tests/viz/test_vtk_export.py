@@ -105,10 +105,10 @@ def test_capsules_are_spherocylinders(run, tmp_path):
     assert pd.GetNumberOfPolys() % M == 0
     assert sorted(set(a["cell"].tolist())) == list(range(M))
     # every vertex lies on its cell's spherocylinder: distance R from the centre segment
-    cell = np.repeat(a["cell"][::1], 4)
+    cell = np.repeat(a["cell"], 4)                    # 4 vertices per quad, in order
     r, n, l = fr["r"][cell], fr["n"][cell], fr["l"][cell]
     s = np.clip(np.einsum("ij,ij->i", pts - r, n), -l / 2, l / 2)
-    np.testing.assert_allclose(np.linalg.norm(pts - (r + s[:, None] * n), axis=1), R, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(pts - (r + s[:, None] * n), axis=1), R, atol=1e-5)
     assert a["id"][a["cell"] == 5][0] == fr["id"][5]
 
 
