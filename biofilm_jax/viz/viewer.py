@@ -36,7 +36,7 @@ from ..analysis import cell_contact_forces, frame_counts, open_run, params_from_
 from ..errors import ConfigError
 from . import render
 
-__all__ = ["COLOR_MODES", "THREE_VERSION", "LINEAGE_FOUNDERS", "frame_indices",
+__all__ = ["COLOR_MODES", "THREE_VERSION", "LINEAGE_FOUNDERS", "frame_indices", "check_color",
            "lineage_clades", "frame_pressures", "viewer_data", "viewer_html", "write_viewer"]
 
 #: the colourings of the viewer (``--color``)

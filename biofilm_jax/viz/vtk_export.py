@@ -118,8 +118,10 @@ def capsule_polydata(frame: dict, R: float, pressure=None, n_around: int = 12, n
     of `POINT_FIELDS` (and ``pressure``) plus ``cell`` (row in the frame) as cell data."""
     V = _vtk()
     r, n, l = frame_arrays(frame)
-    quads, _ = render.capsule_mesh(r, n, l, R, n_around=n_around, n_cap=n_cap)
-    M, Q = quads.shape[:2]
+    Q = (2 * n_cap + 1) * n_around
+    quads = (render.capsule_mesh(r, n, l, R, n_around=n_around, n_cap=n_cap)[0] if len(l)
+             else np.zeros((0, Q, 4, 3)))                               # a frame without cells
+    M = len(l)
     pts = quads.reshape(-1, 3)
     cell = np.repeat(np.arange(M), Q * 4)
     s = np.clip(np.einsum("ij,ij->i", pts - r[cell], n[cell]), -0.5 * l[cell], 0.5 * l[cell])
