@@ -147,6 +147,7 @@ def viewer_data(path, every: int = 1, pressure: bool = True) -> dict:
     frames = [rf.frame(k) for k in idx]
     press = frame_pressures(rf, idx) if pressure else None
     clade, t_found = lineage_clades(rf, frames)
+    n_found = int(rf.counts[int(np.searchsorted(rf.times, t_found))])
     ids = np.unique(np.concatenate([f["id"] for f in frames])).astype(np.int64)
     tb = {}
     par = {}
@@ -176,8 +177,8 @@ def viewer_data(path, every: int = 1, pressure: bool = True) -> dict:
         "ranges": {"age": [0.0, float(max(age_h.max(), 1e-6))],
                    "pressure": [0.0, float(max(np.percentile(p_all, 99), 1e-6))
                                 if len(p_all) else 1.0]},
-        "lineage_note": f"descendants of each of the {int(rf.counts[np.searchsorted(rf.times, t_found)])}"
-                        f" cells at t = {t_found / 3600.0:.2f} h",
+        "lineage_note": f"descendants of each of the {n_found} cells at t = "
+                        f"{t_found / 3600.0:.2f} h",
         **_camera(frames[-1], R),
     }
 
