@@ -1,0 +1,255 @@
+"""Ensembles of whole runs, their onsets and forward-mode gradients (issue 13, Build 2).
+
+An `Ensemble` is a fixed set of seeds (common random numbers: the same founders,
+growth rates and division tree for every parameter value, so the ensemble mean is a
+deterministic function of the parameter) of one config, run with all pairs
+(`sim.colony.colony_step` on `contacts.DensePairs`) from t = 0 to a horizon, with a
+soft and a hard vertical fraction (`onset`) recorded every frame.
+
+The fitted coordinate is θ = ln P for one `Params` leaf P (``param``: "Sigma0",
+"E0", "eta1", "l0", ...); every other leaf keeps the config's value.  At Σ0 the
+founders start at the rest height R − δ0(Σ0) of S13, so the initial state follows
+the parameter.
+
+Cost.  The colony doubles every ~35 min, so most steps hold few cells: a run goes
+through phases of growing capacity (`capacity_phases`, 32 → 64 → ... slots, all
+pairs), each a `sim.loops.trajectory`; a member that outgrows a phase's capacity
+raises `FitError` (``--capacity`` sets the last).  The batch axis ("member") is one
+``jax.vmap`` over (θ, founders, key); it can be swapped for a batched neighbour-list
+driver later.
+
+Discrete events.  Divisions do not depend on Σ0, E0 or η1 (lengths grow by S4 at
+rates keyed by cell id), so the division tree is common to all members of a seed;
+they do depend on ℓ0 (ℓ_div = 2ℓ0 + 2R): a pathwise derivative in ℓ0 misses the
+jumps.  Quasi-3D removals (a cell whose centre line leaves the surface) are discrete
+in every parameter: the pathwise tangent carries no contribution from a removal
+happening earlier or later; the smoothed estimators (`estimators`) see it.
+
+Forward mode (`tangents`, ``jax.jvp``) needs no stored trajectory: memory is the
+state and its tangent, independent of the horizon.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..errors import BiofilmError, Status
+from ..physics.energy import all_pairs
+from ..physics.surface import touches_surface
+from ..sim.colony import StepOptions, chunk_status, colony_step
+from ..sim.contacts import DensePairs
+from ..sim.loops import trajectory
+from ..sim.run import initial_carry, run_dtype
+from .onset import hard_vertical_fraction, smooth_onset, soft_vertical_fraction
+
+__all__ = ["FitError", "Ensemble", "EnsembleRuns", "capacity_phases", "FITTABLE"]
+
+#: Params leaves a fit may change (ln of the value is the coordinate).
+FITTABLE = ("Sigma0", "E0", "E_surface", "eta0", "eta1", "l0", "alpha_mean", "alpha_sd")
+#: Status bits that end a run (the event buffers are logs the fit does not read).
+_FATAL = int(Status.CELL_SLOTS | Status.NON_FINITE | Status.TOO_FAR | Status.SUBSTEPS)
+
+
+class FitError(BiofilmError, ValueError):
+    """A fit cannot be done as asked: unknown parameter, unreachable target, a member
+    that outgrew its capacity or never reached the onset within the horizon."""
+
+
+def capacity_phases(n_frames: int, frame_s: float, n_founders: int, t_double_s: float,
+                    capacity: int, first: int = 32, margin: float = 1.6):
+    """Phases ((frames, slots), ...) covering ``n_frames`` frames: a capacity c serves
+    while t < t_double·log2(c/(margin·n_founders)) (a colony growing at the mean rate
+    holds c/margin cells then), doubling from ``first`` up to ``capacity`` (the last)."""
+    phases, done, c = [], 0, min(first, capacity)
+    while done < n_frames:
+        if c >= capacity:
+            phases.append((n_frames - done, capacity))
+            break
+        t_until = t_double_s * math.log2(c / (margin * n_founders))
+        k = min(n_frames - done, max(0, int(t_until // frame_s) - done))
+        if k > 0:
+            phases.append((k, c))
+            done += k
+        c = min(2 * c, capacity)
+    return tuple(phases)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Spec:
+    """Static description of a member run (hashable: a change recompiles)."""
+
+    param: str
+    opts: StepOptions
+    steps_per_frame: int
+    phases: tuple
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class EnsembleRuns:
+    """Per-frame records of a batch of B runs (F frames at times ``t``, s).
+
+    soft, hard: (B, F) soft (1) and hard vertical fractions; n_alive: (B, F);
+    height: (B, F) mean height z of the surface cells' centres (μm);
+    status: (B, phases) `errors.Status` bits of each phase (as floats);
+    t_on: (B,) smooth onset (s); reached: (B,) whether f reached the level.
+    """
+
+    soft: jax.Array
+    hard: jax.Array
+    n_alive: jax.Array
+    height: jax.Array
+    status: jax.Array
+    t_on: jax.Array
+    reached: jax.Array
+
+
+def _observe(R):
+    def observe(carry):
+        c = carry.cells
+        w = (c.alive & touches_surface(c.r, c.n, c.l, R)).astype(c.r.dtype)
+        height = jnp.sum(w * c.r[:, 2]) / jnp.maximum(jnp.sum(w), 1.0)
+        return (soft_vertical_fraction(c.r, c.n, c.l, c.alive, R), hard_vertical_fraction(c.r, c.n, c.l, c.alive, R),
+                jnp.sum(c.alive).astype(c.r.dtype), height)
+    return observe
+
+
+def _member(theta, carry, key, params, dt, t, spec: _Spec):
+    """One run at θ = ln P (P = ``spec.param``) through the capacity phases."""
+    p = params.replace(**{spec.param: jnp.exp(theta)})
+    cells = carry.cells
+    z = jnp.where(cells.alive, p.R - p.delta0, cells.r[:, 2])  # founders at rest (S13)
+    carry = dataclasses.replace(carry, cells=cells.replace(r=cells.r.at[:, 2].set(z)))
+    records, status = [], []
+    for n_frames, cap in spec.phases:
+        carry = dataclasses.replace(carry, cells=carry.cells.with_capacity(cap), status=jnp.int32(0))
+        ps = DensePairs(all_pairs(cap))
+        step = lambda c, ps=ps: colony_step(c, ps, p, dt, key, spec.opts)[0]  # noqa: E731
+        carry, rec = trajectory(step, spec.steps_per_frame, n_frames, _observe(p.R))(carry)
+        status.append(chunk_status(carry, ps, p.R).status.astype(t.dtype))
+        records.append(rec)
+    soft, hard, n_alive, height = (jnp.concatenate(parts) for parts in zip(*records))
+    t_on, reached = smooth_onset(t, soft)
+    return EnsembleRuns(soft=soft, hard=hard, n_alive=n_alive, height=height, status=jnp.stack(status),
+                        t_on=t_on, reached=reached.astype(t.dtype))
+
+
+@partial(jax.jit, static_argnames=("spec",))
+def _batch(thetas, carries, keys, params, dt, t, spec):
+    return jax.vmap(_member, in_axes=(0, 0, 0, None, None, None, None))(thetas, carries, keys, params, dt, t, spec)
+
+
+@partial(jax.jit, static_argnames=("spec",))
+def _batch_jvp(thetas, carries, keys, params, dt, t, spec):
+    f = lambda th: _batch(th, carries, keys, params, dt, t, spec)  # noqa: E731
+    return jax.jvp(f, (thetas,), (jnp.ones_like(thetas),))
+
+
+class Ensemble:
+    """A fixed ensemble of seeds of one config for gradients and fits of one parameter.
+
+    Args:
+      cfg: a `config.ModelConfig` (mode, params, run.dt, run.scheme, init founders).
+      seeds: the members' seeds (ints); members are addressed by index into it.
+      param: the `Params` leaf fitted (one of `FITTABLE`); θ = ln of its value.
+      horizon_s: simulated time of every run (s).
+      frame_s: interval of the recorded fractions (s; a multiple of run.dt).
+      capacity: cell slots of the last phase (all pairs; 128 serves to ~4 h).
+    """
+
+    def __init__(self, cfg, seeds, param: str = "Sigma0", horizon_s: float = 4 * 3600.0,
+                 frame_s: float = 120.0, capacity: int = 128):
+        if param not in FITTABLE:
+            raise FitError(f"--param {param!r} is not a fittable parameter: choose one of {', '.join(FITTABLE)}")
+        seeds = [int(s) for s in seeds]
+        if not seeds:
+            raise FitError("an ensemble needs at least one seed")
+        self.cfg, self.seeds, self.param = cfg, seeds, param
+        self.dtype = run_dtype("float64")
+        self.params = cfg.params.astype(self.dtype)
+        self.dt = float(cfg.run.dt)
+        spf = max(1, int(round(frame_s / self.dt)))
+        self.frame_s = spf * self.dt
+        n_frames = int(math.ceil(horizon_s / self.frame_s - 1e-9))
+        if n_frames < 2:
+            raise FitError(f"horizon {horizon_s} s holds fewer than two frames of {self.frame_s} s")
+        self.t = jnp.arange(1, n_frames + 1, dtype=self.dtype) * self.frame_s
+        phases = capacity_phases(n_frames, self.frame_s, cfg.init.n_cells, float(self.params.t_double), capacity)
+        opts = StepOptions(mode=cfg.mode, scheme=cfg.run.scheme, division_angle_sd=float(cfg.run.division_angle_sd))
+        self.spec = _Spec(param=param, opts=opts, steps_per_frame=spf, phases=phases)
+        first = phases[0][1]
+        keys = [jax.random.PRNGKey(s) for s in seeds]
+        carries = [initial_carry(cfg, self.dtype, first, k) for k in keys]
+        self.carries = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *carries)
+        self.keys = jnp.stack(keys)
+        self.theta0 = math.log(float(getattr(cfg.params, param)))
+
+    @property
+    def size(self) -> int:
+        return len(self.seeds)
+
+    @property
+    def horizon_s(self) -> float:
+        return float(self.t[-1])
+
+    def _members(self, thetas, members):
+        thetas = jnp.asarray(thetas, self.dtype).reshape(-1)
+        members = np.arange(self.size) if members is None else np.asarray(members, int).reshape(-1)
+        if members.shape != thetas.shape:
+            thetas = jnp.broadcast_to(thetas, members.shape)
+        take = lambda a: a[members]  # noqa: E731
+        return thetas, jax.tree_util.tree_map(take, self.carries), take(self.keys), members
+
+    def runs(self, thetas, members=None) -> EnsembleRuns:
+        """Runs at θ = ln P (scalar or (B,)) of members (indices, (B,); default all).
+        Raises `FitError` if a member outgrew its capacity or failed."""
+        th, carries, keys, members = self._members(thetas, members)
+        out = _batch(th, carries, keys, self.params, self.dt, self.t, self.spec)
+        self._check(out, members, th)
+        return out
+
+    def tangents(self, thetas, members=None):
+        """(runs, d runs/dθ) by forward mode (``jax.jvp``), each member in its own θ."""
+        th, carries, keys, members = self._members(thetas, members)
+        out, tan = _batch_jvp(th, carries, keys, self.params, self.dt, self.t, self.spec)
+        self._check(out, members, th)
+        return out, tan
+
+    def onsets(self, thetas, members=None, require=True):
+        """Smooth onsets (s), (B,) numpy; raises `FitError` if one is not reached."""
+        out = self.runs(thetas, members)
+        t_on = np.asarray(out.t_on)
+        if require:
+            self.require_reached(out, thetas, members)
+        return t_on
+
+    def require_reached(self, out, thetas, members):
+        missed = np.nonzero(np.asarray(out.reached) < 0.5)[0]
+        if len(missed):
+            th = np.broadcast_to(np.asarray(thetas, float).reshape(-1), np.asarray(out.t_on).shape)
+            b = missed[0]
+            raise FitError(f"no verticalization onset within the horizon of {self.horizon_s / 3600:.2f} h "
+                           f"(seed {self._seed(members, b)}, {self.param} = {math.exp(th[b]):.4g}): "
+                           "the target is unreachable at these values, or raise the horizon")
+
+    def _seed(self, members, b):
+        members = np.arange(self.size) if members is None else np.asarray(members).reshape(-1)
+        return self.seeds[int(members[b])]
+
+    def _check(self, out, members, thetas):
+        status = np.asarray(out.status).astype(np.int64)
+        bad = np.argwhere(status & _FATAL)
+        if len(bad):
+            b, j = bad[0]
+            cap = self.spec.phases[j][1]
+            bits = Status(int(status[b, j]) & _FATAL)
+            hint = (f"the colony outgrew {cap} cell slots: raise --capacity" if bits & Status.CELL_SLOTS
+                    else "the run failed: reduce run.dt_s")
+            raise FitError(f"seed {self.seeds[int(members[b])]} at {self.param} = {math.exp(float(thetas[b])):.4g}: "
+                           f"{bits!r} in phase {j}; {hint}")
