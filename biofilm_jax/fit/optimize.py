@@ -14,8 +14,9 @@ seeds): further steps would chase seed noise.  The fitted value's statistical
 uncertainty is the delta-method one, σ_θ = SE(J_σ)/|ĝ| (the seed spread of the
 onset turned into θ through the slope); relative uncertainty of P ≈ σ_θ.
 
-Raises `FitError` for a target outside (0, horizon), and when the iterate sits on a
-bound with the residual keeping its sign (the target is unreachable there).
+Raises `FitError` for a target outside (0, horizon), when the iterate sits on a
+bound with the residual keeping its sign (the target is unreachable there), and when
+``max_iter`` iterations do not converge (the message gives the last onset).
 """
 
 from __future__ import annotations
@@ -79,7 +80,7 @@ def _record(k, theta, e, target_s, loss, wall):
 
 
 def fit_onset(ens: Ensemble, target_s: float, start: float | None = None, *, sigma: float = 0.1,
-              n_draws: int = 1, learning_rate: float = 0.15, decay: float = 0.85, clip: float = 1.0,
+              n_draws: int = 1, learning_rate: float = 0.15, decay: float = 0.9, clip: float = 1.0,
               max_iter: int = 15, tol_s: float = 60.0, bounds=(0.1, 10.0),
               callback: Callable | None = None) -> FitResult:
     """Fit ``ens.param`` so that the smoothed ensemble-mean onset equals ``target_s`` (s).
@@ -123,6 +124,10 @@ def fit_onset(ens: Ensemble, target_s: float, start: float | None = None, *, sig
         updates, state = opt.update(grad, state)
         theta = float(np.clip(theta + float(updates), lo, hi))
     last = history[-1]
+    if not converged:
+        raise FitError(f"no convergence in {max_iter} iterations: onset {last['onset_h']:.3f} h against the target "
+                       f"{target_s / HOUR:.3f} h at {ens.param} = {last['value']:.4g}; the target may be "
+                       "unreachable, or raise --max-iter")
     theta_se = last["onset_se_h"] / max(abs(last["grad_h"]), 1e-12)
     return FitResult(param=ens.param, value=math.exp(last["theta"]), theta=last["theta"], theta_se=theta_se,
                      target_s=float(target_s), converged=converged, iterations=len(history),
