@@ -181,6 +181,7 @@ class Batch(Run):
         xy = [np.asarray(c.cells.r)[np.asarray(c.cells.alive), :2]
               for k, c in enumerate(carries) if k not in self.failed]
         xy = np.concatenate(xy) if xy else np.zeros((0, 2))
+        xy = xy[np.all(np.isfinite(xy), axis=1)]  # (a member about to fail may hold a NaN)
         self.grid = NeighborGrid.build(xy, carries[0].cells.capacity, self.cutoff, JAXMD_SKIN, centre=self.centre)
         self.centre = self.grid.centre
         self.allocate(carries)
@@ -214,7 +215,8 @@ class Batch(Run):
 
     def advance(self, carries: list, n_steps: int, active=None) -> list:
         """The members' carries n_steps later (``active``: the indices that advance,
-        default all that have not failed; the others are returned unchanged).
+        default all that have not failed; the others are returned unchanged, but for
+        their buffer sizes).
 
         Every shared buffer is grown as needed — when any active member overflows — and
         the chunk redone for all.  An active member that fails is recorded in
@@ -232,7 +234,7 @@ class Batch(Run):
             starts = self.grow_buffers(starts, [member(new.events, k) for k in watch],
                                        member(ps.nbrs, np.asarray(watch)), bits)
         self.nbrs = ps.nbrs
-        out = list(carries)
+        out = starts  # (the members that sit out keep their state, at the grown buffer sizes)
         for k in active:
             after = member(new, k)
             try:

@@ -258,6 +258,9 @@ class NeighborGrid:
     def fullest_bin(self, pos) -> int:
         """Most positions in one bin of jax-md's cell list (its bins: box / ⌊box / (cutoff + skin)⌋)."""
         pos = np.asarray(pos, float)
+        pos = pos[np.all(np.isfinite(pos), axis=1)]
+        if len(pos) == 0:
+            return 0
         per_side = np.floor(self.box / (self.cutoff + self.skin)).astype(int)
         idx = np.mod(np.floor(pos / (self.box / per_side)).astype(int), per_side)
         return int(np.unique(idx[:, 0] * per_side[1] + idx[:, 1], return_counts=True)[1].max())
