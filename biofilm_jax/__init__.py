@@ -9,7 +9,8 @@ Subpackages, one per layer (each imports only the layers below it):
              jax.grad), mobility (S15, S17), growth (S2–S5), stiffness, safe
   sim/       the colony simulator: state, schemes (Euler, SemiImplicit, Adaptive),
              colony (the jitted step), contacts, neighbors (jax-md), integrate
-             (relaxation of a few cells), loops, run (host driver), checkpoint, bench
+             (relaxation of a few cells), loops, run (host driver), checkpoint, bench,
+             batch (a batch of colonies in one program), sweep (its host driver)
   models/    stability (S18–S42) and continuum (S43–S98), from the same physics
   analysis/  observables of runs: P(n_z), densities, pressures, events, avalanches
   viz/       pictures, movies and plots
@@ -60,3 +61,4 @@ from .sim.colony import SimCarry, StepOptions, new_carry, simulate_dense
 from .sim.schemes import Adaptive, Euler, Scheme, SemiImplicit
 from .io import RunFile, RunWriter
 from .sim.run import Run, RunResult, resume, simulate
+from .sim.sweep import BatchResult, Member, simulate_batch, sweep_members
