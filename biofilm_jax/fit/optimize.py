@@ -82,7 +82,7 @@ def _record(k, theta, e, target_s, loss, wall):
 def fit_onset(ens: Ensemble, target_s: float, start: float | None = None, *, sigma: float = 0.1,
               n_draws: int = 1, learning_rate: float = 0.15, decay: float = 0.9, clip: float = 1.0,
               max_iter: int = 15, tol_s: float = 60.0, bounds=(0.1, 10.0),
-              callback: Callable | None = None) -> FitResult:
+              callback: Callable | None = None, strict: bool = True) -> FitResult:
     """Fit ``ens.param`` so that the smoothed ensemble-mean onset equals ``target_s`` (s).
 
     Args:
@@ -94,6 +94,8 @@ def fit_onset(ens: Ensemble, target_s: float, start: float | None = None, *, sig
       max_iter: at most this many gradient evaluations; tol_s: residual tolerance (s).
       bounds: (lo, hi) factors of the config's value the iterate stays within.
       callback: called with each iteration's record (dict) — the CLI's progress line.
+      strict: raise `FitError` when ``max_iter`` iterations do not converge (else
+        return the result with ``converged`` False).
     """
     check_target(ens, target_s)
     lo, hi = ens.theta0 + math.log(bounds[0]), ens.theta0 + math.log(bounds[1])
@@ -124,7 +126,7 @@ def fit_onset(ens: Ensemble, target_s: float, start: float | None = None, *, sig
         updates, state = opt.update(grad, state)
         theta = float(np.clip(theta + float(updates), lo, hi))
     last = history[-1]
-    if not converged:
+    if strict and not converged:
         raise FitError(f"no convergence in {max_iter} iterations: onset {last['onset_h']:.3f} h against the target "
                        f"{target_s / HOUR:.3f} h at {ens.param} = {last['value']:.4g}; the target may be "
                        "unreachable, or raise --max-iter")
