@@ -16,6 +16,7 @@ import json
 import os
 import sys
 
+from ..errors import ConfigError
 from ._common import compilation_cache
 
 __all__ = ["register"]
@@ -34,9 +35,31 @@ def _print_table(rows, keys):
               f"{fmt(r['speed_um_per_h'], '.2f'):>7}  {r['state']}")
 
 
+def _distributed(args) -> None:
+    """``jax.distributed.initialize`` for a sweep over several hosts (before any JAX work)."""
+    given = [args.coordinator is not None, args.num_processes is not None, args.process_id is not None]
+    if not any(given):
+        return
+    if not all(given):
+        raise ConfigError("--coordinator, --num-processes and --process-id go together (several hosts)")
+    if not 0 <= args.process_id < args.num_processes:
+        raise ConfigError(f"--process-id {args.process_id}: must be in [0, {args.num_processes})")
+    import jax
+
+    jax.distributed.initialize(coordinator_address=args.coordinator, num_processes=args.num_processes,
+                               process_id=args.process_id)
+
+
+def _process_index() -> int:
+    import jax
+
+    return jax.process_index()
+
+
 def _cmd_sweep(args) -> int:
     from ..sim.sweep import parse_grid, sweep_members
 
+    _distributed(args)
     grid = parse_grid(args.grid)
     members = sweep_members(args.config, grid, args.seeds if args.seeds is not None else 1, args.set or [])
     out = args.out or (os.path.splitext(os.path.basename(args.config or "default"))[0] + "_sweep")
@@ -50,6 +73,8 @@ def _cmd_sweep(args) -> int:
         print(f"\ninterrupted: {out} holds every member's frames up to the last chunk written; "
               f"run the same command again to resume", file=sys.stderr)
         return 130
+    if _process_index() != 0:
+        return 1 if res.failures else 0
     rows = sweep_rows(res)
     write_csv(rows, os.path.join(out, "sweep.csv"))
     with open(os.path.join(out, "sweep_table.json"), "w") as f:
@@ -80,4 +105,9 @@ def register(sub) -> None:
     p.add_argument("--plots", metavar="DIR", help="write the metrics against each swept key as PNGs")
     p.add_argument("--json", action="store_true", help="print the table as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    g = p.add_argument_group("several hosts (jax.distributed; the same command on every host, "
+                             "a directory every host sees)")
+    g.add_argument("--coordinator", metavar="HOST:PORT", help="address of process 0")
+    g.add_argument("--num-processes", type=int, metavar="N", help="number of processes (hosts)")
+    g.add_argument("--process-id", type=int, metavar="I", help="this process, 0..N-1 (0 writes the files)")
     p.set_defaults(func=_cmd_sweep, error_prefix="biofilm-jax sweep")

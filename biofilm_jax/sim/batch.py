@@ -59,6 +59,21 @@ def member(tree, k):
     return jax.tree.map(lambda x: x[k], tree)
 
 
+def device_mesh():
+    """The one-axis mesh of every device of every process (`DEVICE_AXIS`)."""
+    return jax.sharding.Mesh(np.array(jax.devices()), (DEVICE_AXIS,))
+
+
+def _on_mesh(tree, split: bool):
+    """Host arrays of the whole batch — the same on every process — as global arrays on the
+    mesh, split along the batch axis or replicated: in a multi-process run (several
+    hosts, ``jax.distributed``) each process supplies the shards of its own devices."""
+    spec = jax.sharding.PartitionSpec(DEVICE_AXIS) if split else jax.sharding.PartitionSpec()
+    sharding = jax.sharding.NamedSharding(device_mesh(), spec)
+    return jax.tree.map(lambda x: jax.make_array_from_callback(
+        np.shape(x), sharding, lambda idx, x=np.asarray(x): x[idx]), tree)
+
+
 @partial(jax.jit, static_argnames=("n_steps", "opts", "contact_size"))
 def run_chunk_batch(carry, nbrs, origin, park, skin, params, dt, keys, n_steps: int, opts, contact_size: int):
     """`colony.run_chunk` for every member of a batch, in one program.
@@ -76,9 +91,8 @@ def run_chunk_batch(carry, nbrs, origin, park, skin, params, dt, keys, n_steps: 
                                             contact_size)
         return jax.vmap(one, axis_name=BATCH_AXIS)(c, nb, p, k)
 
-    mesh = jax.sharding.Mesh(np.array(jax.devices()), (DEVICE_AXIS,))
     split, shared = jax.sharding.PartitionSpec(DEVICE_AXIS), jax.sharding.PartitionSpec()
-    return jax.shard_map(on_device, mesh=mesh, in_specs=(split,) * 4 + (shared,) * 4, out_specs=split,
+    return jax.shard_map(on_device, mesh=device_mesh(), in_specs=(split,) * 4 + (shared,) * 4, out_specs=split,
                          check_vma=False)(carry, nbrs, params, keys, origin, park, skin, dt)
 
 
@@ -208,10 +222,29 @@ class Batch(Run):
         return out + [idle(carries[0])] * (self.width - len(carries))
 
     def chunk(self, carry, n_steps: int):
-        """(carry, ps), stacked, after n_steps steps of every member (no checks)."""
-        return run_chunk_batch(carry, self.nbrs, self.origin, self.park, jnp.asarray(self.skin, self.dtype),
-                               self.params, jnp.asarray(self.dt, self.dtype), self.keys, n_steps, self.opts,
-                               self.contacts_per_slot * carry.cells.r.shape[1])
+        """(carry, ps), stacked, after n_steps steps of every member (no checks).
+
+        With several processes (``jax.distributed``), every process holds the whole
+        batch on its host and the devices of all of them share the work; the result is
+        gathered back to every host (`_on_mesh`, ``process_allgather``)."""
+        split = (carry, self.nbrs, self.params, self.keys)
+        shared = (self.origin, self.park, jnp.asarray(self.skin, self.dtype), jnp.asarray(self.dt, self.dtype))
+        size = self.contacts_per_slot * carry.cells.r.shape[1]
+        if self.width == 1:  # one member on one device: the single run's program, no batch overhead
+            c, nb, p, k = member(split, 0)
+            out = run_chunk(c, nb, *shared[:3], p, shared[3], k, n_steps, self.opts, size)
+            return jax.tree.map(lambda x: x[None], out)
+        many = jax.process_count() > 1
+        if many:
+            split, shared = _on_mesh(split, True), _on_mesh(shared, False)
+        c, nb, p, k = split
+        origin, park, skin, dt = shared
+        out = run_chunk_batch(c, nb, origin, park, skin, p, dt, k, n_steps, self.opts, size)
+        if many:
+            from jax.experimental import multihost_utils
+
+            out = jax.tree.map(jnp.asarray, multihost_utils.process_allgather(out, tiled=True))
+        return out
 
     def advance(self, carries: list, n_steps: int, active=None) -> list:
         """The members' carries n_steps later (``active``: the indices that advance,

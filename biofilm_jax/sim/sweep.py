@@ -115,12 +115,15 @@ class _Files:
     """The run files and the manifest of a sweep directory (None: keep nothing)."""
 
     def __init__(self, out, members, batch: Batch):
+        import jax
+
         self.out, self.members, self.batch = out, members, batch
         self.paths = [os.path.join(out, f"{m.name}.h5") for m in members] if out else [None] * len(members)
         self.writers = [None] * len(members)
+        self.writing = bool(out) and jax.process_index() == 0  # several hosts: the first one writes
 
     def manifest(self, state: list):
-        if not self.out:
+        if not self.writing:
             return
         doc = {"members": [{"name": m.name, "file": os.path.basename(p), "values": m.values, "seed": m.seed,
                             "overrides": m.overrides, "state": s} for m, p, s in zip(self.members, self.paths, state)]}
@@ -152,6 +155,8 @@ class _Files:
         return True
 
     def start(self, carries):
+        if not self.writing:
+            return
         os.makedirs(self.out, exist_ok=True)
         for k, (m, c) in enumerate(zip(self.members, carries)):
             self.writers[k] = new_writer(self.paths[k], m.cfg, c)
@@ -163,8 +168,9 @@ class _Files:
         cps, frames = [], []
         for k, path in enumerate(self.paths):
             arrays, attrs = RunFile(path).checkpoint()
-            self.writers[k] = w = RunWriter(path, mode="a")
-            w.truncate(int(attrs["frame"]), float(attrs["t"]))
+            if self.writing:
+                self.writers[k] = w = RunWriter(path, mode="a")
+                w.truncate(int(attrs["frame"]), float(attrs["t"]))
             cps.append((arrays, attrs))
             frames.append(int(attrs["frame"]) - 1)
         return self.batch.restore(cps), frames
@@ -204,9 +210,8 @@ def simulate_batch(members: list, out=None, *, progress=True, stop_after_frames=
         carries, frames = files.restore()
     else:
         carries, frames = batch.founders(), [0] * batch.size
-        if out:
-            files.start(carries)
-    bar = _Bar(batch, progress, min(frames))
+        files.start(carries)
+    bar = _Bar(batch, progress and files.writing or (progress and not out), min(frames))
     try:
         chunks = 0
         while stop_after_frames is None or chunks < stop_after_frames:

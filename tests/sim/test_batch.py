@@ -155,6 +155,41 @@ def test_four_host_devices_give_the_one_device_results(batch_run, tmp_path):
         np.testing.assert_allclose(a["n"], b["n"], atol=1e-9)
 
 
+@pytest.mark.slow  # two more compilations in subprocesses (~1.5 min); the 4-device test covers the sharding
+def test_two_processes_give_the_one_device_results(batch_run, tmp_path):
+    """The same batch over two processes (``jax.distributed`` on this host, 2 CPU devices
+    each, gloo collectives): every process runs the host side of the whole batch, the
+    four devices share the members; the cells equal the one-device batch's."""
+    script = textwrap.dedent(f"""
+        import sys, numpy as np, jax
+        pid, port = int(sys.argv[1]), sys.argv[2]
+        jax.distributed.initialize(coordinator_address=f"localhost:{{port}}", num_processes=2, process_id=pid)
+        assert len(jax.devices()) == 4 and len(jax.local_devices()) == 2
+        sys.path.insert(0, {os.path.dirname(__file__)!r})
+        from test_batch import members
+        from biofilm_jax.sim.sweep import simulate_batch
+        res = simulate_batch(members(), None, progress=False)
+        np.savez({str(tmp_path)!r} + f"/p{{pid}}.npz", **{{f"{{k}}_{{f}}": res.results[k].cells[f]
+                 for k in range(3) for f in ("id", "r")}})
+    """)
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        port = s.getsockname()[1]
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_ENABLE_X64="1")
+    procs = [subprocess.Popen([sys.executable, "-c", script, str(i), str(port)], env=env) for i in (0, 1)]
+    assert [p.wait(timeout=900) for p in procs] == [0, 0]
+    _, res, _ = batch_run
+    for pid in (0, 1):
+        got = np.load(tmp_path / f"p{pid}.npz")
+        for k in range(3):
+            a = by_id({f: got[f"{k}_{f}"] for f in ("id", "r")})
+            b = by_id({f: res.results[k].cells[f] for f in ("id", "r")})
+            assert np.array_equal(a["id"], b["id"])
+            np.testing.assert_allclose(a["r"], b["r"], atol=1e-9)
+
+
 def test_sweep_command_writes_the_table_and_member_files(tmp_path, capsys):
     """``biofilm-jax sweep`` over two ℓ0 × one seed: the JSON rows name each member's
     values, and its file holds the run (alive count = the file's last frame)."""
