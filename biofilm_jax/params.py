@@ -41,7 +41,11 @@ __all__ = [
     "SEED_T_DOUBLE",
     "SEED_ALPHA_SD_REL",
     "SEED_ETA1",
+    "OPTIONAL",
 ]
+
+#: The optional leaves of `Params` (None: the seed's single constants, no leaf).
+OPTIONAL = ("E_surface_sph", "Sigma0_sph", "Sigma0_cc")
 
 #: Simulation modes: quasi-3D removes cells that leave the surface, full 3D keeps all.
 MODES = ("quasi3d", "full3d")
@@ -126,6 +130,18 @@ class Params:
       eta1: surface drag coefficient (Pa·s), S15.
       alpha_mean: mean volume growth rate ⟨α⟩ (1/s), S2.
       alpha_sd: standard deviation of α at birth (1/s).
+      E_surface_sph: stiffness of the spherical (sin²θ δ^{3/2}) term of S9 (Pa);
+        None (default, no leaf): E_surface, the seed's single constant.  The
+        authors' code has E_1 = E_surface = 1 and E_2 = E_surface_sph = 100.
+      Sigma0_sph: adhesion energy density of the spherical (πR sin²θ Θ(δ)) term of
+        S11 (pN/μm); None (default, no leaf): Sigma0.  (The code's A_2; A_1 is Sigma0.)
+      Sigma0_cc: cell–cell adhesion energy density (pN/μm): a pair in contact gains
+        −Sigma0_cc·πRδ_ij (the Hertz sphere–plane contact area of S11's spherical
+        term); None (default, no leaf): no cell–cell adhesion (the code's A_0 = 0).
+
+    The three optional constants are None unless a config gives them: None is no
+    pytree leaf, so the default computation is the seed's, unchanged bit for bit;
+    given, they are ordinary array leaves (vmap, grad).
     """
 
     R: Any
@@ -137,6 +153,9 @@ class Params:
     eta1: Any
     alpha_mean: Any
     alpha_sd: Any
+    E_surface_sph: Any = None
+    Sigma0_sph: Any = None
+    Sigma0_cc: Any = None
 
     # ---- derived quantities (never stored, so never inconsistent) ----
     @property
@@ -166,9 +185,10 @@ class Params:
         """Resolved parameters and derived quantities as plain Python floats.
 
         Keys are the ones printed by ``biofilm-jax params --json``
-        (μm, pN, s).
+        (μm, pN, s); the optional constants (`OPTIONAL`) only when given.
         """
-        out = {f.name: float(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        out = {f.name: float(getattr(self, f.name)) for f in dataclasses.fields(self)
+               if getattr(self, f.name) is not None}
         out["delta0"] = float(self.delta0)
         out["t_double"] = float(self.t_double)
         out["l_div"] = float(self.l_div)

@@ -24,6 +24,8 @@ symmetry), but finite.  Away from d ≈ 0 nothing is changed.
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 
@@ -64,13 +66,18 @@ def pair_overlap(r_i, n_i, l_i, r_j, n_j, l_j, R, closest=None):
 
 def pair_energy(r_i, n_i, l_i, r_j, n_j, l_j, params, closest=None):
     """Hertz contact energy E0 R^{1/2} δ^{5/2} of one pair (S6), pN·μm; 0 when apart.
+    With ``params.Sigma0_cc`` given, minus the adhesion Sigma0_cc·πRδ of the contact.
 
     Shapes: r, n (3,), l scalar (μm; vmap for batches); params: `Params` (R, E0);
     ``closest`` optional (σ*, τ*) as in `pair_overlap`.  Returns a scalar.
     """
     delta = pair_overlap(r_i, n_i, l_i, r_j, n_j, l_j, params.R, closest)
     d = jnp.where(delta > 0, delta, 0.0)
-    return params.E0 * jnp.sqrt(params.R) * d * d * jnp.sqrt(d)
+    e = params.E0 * jnp.sqrt(params.R) * d * d * jnp.sqrt(d)
+    if params.Sigma0_cc is None:
+        return e
+    # cell–cell adhesion (the authors' A_0): −Σ_cc × the Hertz contact area πRδ
+    return e - params.Sigma0_cc * math.pi * params.R * d
 
 
 def all_pairs(n_cells: int):

@@ -143,7 +143,8 @@ def surface_energy_terms(r, n, l, params):
 
     Args:
       r: (N, 3) centres (μm); n: (N, 3) unit orientations; l: (N,) lengths (μm).
-      params: `Params` (uses R, E_surface, Sigma0).
+      params: `Params` (uses R, E_surface, Sigma0, and E_surface_sph, Sigma0_sph for
+        the spherical terms when given: the authors' E_2, A_2).
 
     Returns:
       (E_el, E_ad), each (N,).
@@ -154,11 +155,20 @@ def surface_energy_terms(r, n, l, params):
     cos2 = 1.0 - sin2
     I = contact_integrals(r[..., 2], n_z, l, R)
     sqrtR = jnp.sqrt(R)
-    # δ_i^{5/2} of S9
-    d52 = cos2 * I["I2"] / sqrtR + (4.0 / 3.0) * sin2 * I["I32"]
-    E_el = params.E_surface * sqrtR * d52
-    area = sqrtR * cos2 * I["I12"] + math.pi * R * sin2 * I["I0"]
-    E_ad = -params.Sigma0 * area
+    if params.E_surface_sph is None and params.Sigma0_sph is None:
+        # δ_i^{5/2} of S9
+        d52 = cos2 * I["I2"] / sqrtR + (4.0 / 3.0) * sin2 * I["I32"]
+        E_el = params.E_surface * sqrtR * d52
+        area = sqrtR * cos2 * I["I12"] + math.pi * R * sin2 * I["I0"]
+        E_ad = -params.Sigma0 * area
+        return E_el, E_ad
+    # separate constants of the cylindrical and spherical terms (the authors' code):
+    # E_el = E_1 cos²θ ∫δ² + E_2 R^{1/2} (4/3) sin²θ ∫δ^{3/2},
+    # E_ad = −A_1 R^{1/2} cos²θ ∫δ^{1/2} − A_2 πR sin²θ ∫Θ(δ)
+    E_sph = params.E_surface if params.E_surface_sph is None else params.E_surface_sph
+    S_sph = params.Sigma0 if params.Sigma0_sph is None else params.Sigma0_sph
+    E_el = params.E_surface * cos2 * I["I2"] + E_sph * sqrtR * (4.0 / 3.0) * sin2 * I["I32"]
+    E_ad = -(params.Sigma0 * sqrtR * cos2 * I["I12"] + S_sph * math.pi * R * sin2 * I["I0"])
     return E_el, E_ad
 
 
