@@ -29,7 +29,6 @@ The continuum config (`load_continuum_config`) is described at `parse_continuum_
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import math
 import os
@@ -39,6 +38,7 @@ from typing import Any, Mapping, NamedTuple
 from .errors import ConfigError
 from .params import (
     MODES,
+    OPTIONAL,
     SEED_ALPHA_SD_REL,
     SEED_DELTA0_OVER_R,
     SEED_NU,
@@ -53,7 +53,7 @@ from .params import (
     sigma0_from_delta0,
 )
 
-__all__ = ["ConfigError", "ModelConfig", "RunConfig", "InitConfig", "load_config",
+__all__ = ["ConfigError", "UNIT_SYSTEMS", "time_unit", "DisplayUnits", "ModelConfig", "RunConfig", "InitConfig", "load_config",
            "parse_config", "validate_params", "config_to_dict", "config_from_dict",
            "apply_overrides", "read_toml", "load_continuum_config", "parse_continuum_config"]
 
@@ -63,8 +63,8 @@ __all__ = ["ConfigError", "ModelConfig", "RunConfig", "InitConfig", "load_config
 # quantity → (dimension, canonical unit for messages)
 _QUANTITIES = {
     "R": "length", "l0": "length", "delta0": "length",
-    "E0": "stress", "Y": "stress", "E_surface": "stress",
-    "Sigma0": "tension",
+    "E0": "stress", "Y": "stress", "E_surface": "stress", "E_surface_sph": "stress",
+    "Sigma0": "tension", "Sigma0_sph": "tension", "Sigma0_cc": "tension",
     "t_double": "time",
     "alpha_mean": "rate", "alpha_sd": "rate",
     "eta0": "viscosity", "eta1": "viscosity",
@@ -79,12 +79,43 @@ _UNITS = {
 }
 _DIMENSIONLESS = {"nu", "delta0_over_R", "alpha_sd_rel", "eta0_over_eta1"}
 _HOUR = _UNITS["time"]["h"]  # s
+#: [model] units: "si" (every dimensional key names its unit, converted to μm, pN, s) or
+#: "code" (dimensionless code units, e.g. R = E0 = ⟨α⟩ = 1: keys carry no unit, values
+#: are used as written; every parameter and t_end, dt, frame_interval must be given).
+UNIT_SYSTEMS = ("si", "code")
+_CODE = '([model] units = "code")'
 
 
-def _split_unit(key: str):
-    """('R', 'um') for 'R_um'; (key, None) for dimensionless or unknown keys."""
+
+class DisplayUnits(NamedTuple):
+    """How times and lengths of a run are printed: ``t / time_scale`` in ``time``,
+    lengths in ``length`` (SI: h and μm; code units: the code's own units)."""
+
+    time: str
+    time_scale: float
+    length: str
+    speed: str
+
+
+def time_unit(units: str | None = "si") -> DisplayUnits:
+    """The `DisplayUnits` of a unit system ("si" or "code"; a run file's config "units",
+    None meaning "si")."""
+    if units == "code":
+        return DisplayUnits("t.u.", 1.0, "l.u.", "l.u./t.u.")
+    return DisplayUnits("h", _HOUR, "μm", "μm/h")
+
+
+def _split_unit(key: str, code: bool = False):
+    """('R', 'um') for 'R_um'; (key, None) for dimensionless or unknown keys.  In code
+    units a quantity is written bare ('R' → ('R', None)) and a unit is an error."""
     if key in _DIMENSIONLESS:
         return key, None
+    if code:
+        if key in _QUANTITIES:
+            return key, None
+        q = next((q for q in sorted(_QUANTITIES, key=len, reverse=True) if key.startswith(q + "_")), None)
+        if q is not None:
+            raise ConfigError(f"params.{key}: code units {_CODE} take no unit: write {q}")
     for q in sorted(_QUANTITIES, key=len, reverse=True):
         if key == q:
             return q, ""
@@ -206,6 +237,11 @@ class RunConfig:
         straight chain that can only relieve its compression by standing up,
         and it verticalizes at ~4 cells, unlike the seed's flat early
         colonies.  The default 0.05 rad (3°) breaks that symmetry.
+      torque_noise: amplitude (pN·μm) of a random generalized force on each cell's
+        orientation, uniform in ±torque_noise per component of G = −∂E/∂n, redrawn
+        every step (keyed by step and cell id); the authors' code uses 5e-9 (code
+        units) with division_angle_sd = 0 to break the symmetry of a straight
+        chain.  0 (default): no noise (and no code for it in the step).
     """
 
     t_end: float = 10 * 3600.0
@@ -220,6 +256,7 @@ class RunConfig:
     division_angle_sd: float = 0.05
     tol: float = 1e-3
     max_substeps: int = 1000
+    torque_noise: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -228,11 +265,13 @@ class InitConfig:
 
     ``n_cells`` founders, horizontal at the rest height R − δ0, length ℓ0;
     one founder sits at the origin along x; more are placed on a square
-    lattice of pitch ``spacing`` with random in-plane orientations.
+    lattice of pitch ``spacing`` with random in-plane orientations.  ``founder_length``:
+    the founders' cylinder length (μm); None (default) is ℓ0 (the authors' code: 2R).
     """
 
     n_cells: int = 1
     spacing: float = 4.0
+    founder_length: float | None = None
 
 
 _RUN_KEYS = {  # key → (field, factor, kind)
@@ -245,9 +284,27 @@ _RUN_KEYS = {  # key → (field, factor, kind)
     "division_angle_sd_rad": ("division_angle_sd", 1.0, "nonneg"),
     "tol_R": ("tol", 1.0, "pos"),
     "max_substeps": ("max_substeps", 1, "posint"),
+    "torque_noise_pN_um": ("torque_noise", 1.0, "nonneg"),
     "scheme": ("scheme", None, SCHEMES), "dtype": ("dtype", None, ("float64", "float32")),
 }
-_INIT_KEYS = {"n_cells": ("n_cells", 1, "posint"), "spacing_um": ("spacing", 1.0, "pos")}
+_INIT_KEYS = {"n_cells": ("n_cells", 1, "posint"), "spacing_um": ("spacing", 1.0, "pos"),
+              "founder_length_um": ("founder_length", 1.0, "pos")}
+
+
+def _code_keys(keys):
+    """A [run]/[init] key table for code units: every unit suffix dropped (``t_end_h`` →
+    ``t_end``, factor 1); unitless keys kept."""
+    out = {}
+    for key, (field, factor, kind) in keys.items():
+        bare = next((key[: -len(u) - 1] for u in ("s", "min", "h", "um", "pN_um") if key.endswith("_" + u)
+                     and key[: -len(u) - 1] == field), key)
+        out.setdefault(bare, (field, 1 if isinstance(factor, int) else (None if factor is None else 1.0), kind))
+    return out
+
+
+_RUN_KEYS_CODE, _INIT_KEYS_CODE = _code_keys(_RUN_KEYS), _code_keys(_INIT_KEYS)
+#: [run] keys a code-units config must give (the SI defaults mean nothing there)
+_RUN_REQUIRED_CODE = ("t_end", "dt", "frame_interval")
 _REAL_KINDS = {"pos": "positive", "nonneg": "nonnegative"}
 
 
@@ -265,10 +322,13 @@ def _table_value(where, key, value, factor, kind):
     return _number(where, key, value, lower=_REAL_KINDS[kind]) * factor
 
 
-def _parse_table(table, keys, cls, where):
+def _parse_table(table, keys, cls, where, code=False):
     """A [run]/[init] table → ``cls``; ``keys``: key → (field, factor, kind)."""
     vals = {}
     for key, value in table.items():
+        if code and key not in keys and key.rsplit("_", 1)[0] in keys:
+            raise ConfigError(f"{where}.{key} = {value!r}: code units {_CODE} take no unit: "
+                              f"write {key.rsplit('_', 1)[0]}")
         if key not in keys:
             with_unit = [k for k in keys if k.startswith(key + "_")]
             if with_unit:
@@ -294,6 +354,7 @@ class ModelConfig:
     run: RunConfig = RunConfig()
     init: InitConfig = InitConfig()
     source: str = "<defaults>"
+    units: str = "si"  # "si": μm, pN, s; "code": dimensionless (`UNIT_SYSTEMS`)
 
 
 # groups of keys that each give the same parameter (at most one of each group)
@@ -316,15 +377,16 @@ def _unit_factor(where, key, value, q, unit) -> float:
     return table_u[unit]
 
 
-def _read_quantities(table: Mapping[str, Any], where: str):
+def _read_quantities(table: Mapping[str, Any], where: str, code: bool = False):
     """[params] keys → (values in μm, pN, s by quantity, the key as written by quantity)."""
     vals: dict[str, float] = {}
     given: dict[str, str] = {}
     for key, value in table.items():
-        q, unit = _split_unit(key)
+        q, unit = _split_unit(key, code)
         if q is None:
             allowed = sorted(
-                [f"{q}_{u}" for q, d in _QUANTITIES.items() for u in list(_UNITS[d])[:1]]
+                (list(_QUANTITIES) if code else
+                 [f"{q}_{u}" for q, d in _QUANTITIES.items() for u in list(_UNITS[d])[:1]])
                 + list(_DIMENSIONLESS)
             )
             raise ConfigError(f"{where}.{key}: unknown key; allowed keys: {', '.join(allowed)}")
@@ -428,10 +490,33 @@ def _viscosities(vals, given, table, where, mode, eta1_default):
     return eta0, eta1
 
 
-def _parse_params(table: Mapping[str, Any], mode: str, where: str) -> Params:
-    """The [params] table → `Params` (μm, pN, s); keys a table leaves out take the
-    seed's values (`biofilm_jax.params`)."""
-    vals, given = _read_quantities(table, where)
+#: code units: each parameter must be given, as one of these keys
+_REQUIRED_CODE = (("R",), ("l0",), ("E0", "Y"), ("Sigma0", "delta0", "delta0_over_R"),
+                  ("t_double", "alpha_mean"), ("eta1",), ("eta0", "eta0_over_eta1"))
+
+
+def _optional_constants(vals, given, where) -> dict:
+    """The optional constants (`params.OPTIONAL`) given: E_surface_sph > 0, Σ's ≥ 0."""
+    out = {}
+    for q in OPTIONAL:
+        if q in vals:
+            if not (vals[q] > 0 if q == "E_surface_sph" else vals[q] >= 0):
+                raise ConfigError(f"{where}.{given[q]} = {vals[q]:g} is not allowed: must be "
+                                  f"{'> 0' if q == 'E_surface_sph' else '>= 0'}")
+            out[q] = vals[q]
+    return out
+
+
+def _parse_params(table: Mapping[str, Any], mode: str, where: str, code: bool = False) -> Params:
+    """The [params] table → `Params` (μm, pN, s; or code units, as written); keys a table
+    leaves out take the seed's values (`biofilm_jax.params`) — in code units they are
+    required (`_REQUIRED_CODE`)."""
+    vals, given = _read_quantities(table, where, code)
+    if code:
+        for names in _REQUIRED_CODE:
+            if not any(n in vals for n in names):
+                raise ConfigError(f"{where}.{names[0]} is missing: code units {_CODE} need every "
+                                  f"parameter (one of {', '.join(names)})")
     d = seed_defaults(mode)
     R = vals.get("R", d["R"])
     _positive(where, given, "R", R, "μm")
@@ -442,7 +527,7 @@ def _parse_params(table: Mapping[str, Any], mode: str, where: str) -> Params:
     alpha, alpha_sd = _growth(vals, given, table, where, R, l0)
     eta0, eta1 = _viscosities(vals, given, table, where, mode, d["eta1"])
     return Params(R=R, l0=l0, E0=E0, E_surface=E_s, Sigma0=Sigma0, eta0=eta0, eta1=eta1,
-                  alpha_mean=alpha, alpha_sd=alpha_sd)
+                  alpha_mean=alpha, alpha_sd=alpha_sd, **_optional_constants(vals, given, where))
 
 
 def validate_params(p: Params) -> None:
@@ -473,29 +558,41 @@ def parse_config(data: Mapping[str, Any], source: str = "<dict>") -> ModelConfig
             raise ConfigError(f"{source}: {sec} = {val!r} must be a table [{sec}]")
     model = dict(data.get("model", {}))
     mode = _choice("model", "mode", model.pop("mode", "quasi3d"), MODES)
+    units = _choice("model", "units", model.pop("units", "si"), UNIT_SYSTEMS)
     if model:
-        raise ConfigError(f"model.{next(iter(model))}: unknown key; allowed keys: mode")
-    params = _parse_params(data.get("params", {}), mode, "params")
-    run = _parse_table(data.get("run", {}), _RUN_KEYS, RunConfig, "run")
+        raise ConfigError(f"model.{next(iter(model))}: unknown key; allowed keys: mode, units")
+    code = units == "code"
+    params = _parse_params(data.get("params", {}), mode, "params", code)
+    run_t = data.get("run", {})
+    if code:
+        missing = next((k for k in _RUN_REQUIRED_CODE if k not in run_t and not any(
+            u.startswith(k + "_") for u in run_t)), None)
+        if missing:
+            raise ConfigError(f"run.{missing} is missing: code units {_CODE} need run.{', run.'.join(_RUN_REQUIRED_CODE)}")
+    run = _parse_table(run_t, _RUN_KEYS_CODE if code else _RUN_KEYS, RunConfig, "run", code)
     if run.frame_interval < run.dt:
-        raise ConfigError(f"run.frame_interval = {run.frame_interval:g} s is not allowed: must be >= run.dt = {run.dt:g} s")
-    init = _parse_table(data.get("init", {}), _INIT_KEYS, InitConfig, "init")
-    return ModelConfig(mode=mode, params=params, run=run, init=init, source=source)
+        u = "" if code else " s"
+        raise ConfigError(f"run.frame_interval = {run.frame_interval:g}{u} is not allowed: must be >= run.dt = {run.dt:g}{u}")
+    init = _parse_table(data.get("init", {}), _INIT_KEYS_CODE if code else _INIT_KEYS, InitConfig, "init", code)
+    return ModelConfig(mode=mode, params=params, run=run, init=init, source=source, units=units)
 
 
 def config_to_dict(cfg: ModelConfig) -> dict:
     """A resolved config as a plain dict (canonical units μm, pN, s), for files and JSON."""
-    return {"mode": cfg.mode, "params": cfg.params.to_dict(),
-            "run": dataclasses.asdict(cfg.run), "init": dataclasses.asdict(cfg.init),
-            "source": cfg.source}
+    d = {"mode": cfg.mode, "params": cfg.params.to_dict(),
+         "run": dataclasses.asdict(cfg.run), "init": dataclasses.asdict(cfg.init),
+         "source": cfg.source}
+    if cfg.units != "si":
+        d["units"] = cfg.units
+    return d
 
 
 def config_from_dict(d: dict) -> ModelConfig:
     """Inverse of `config_to_dict` (e.g. the config stored in a run file)."""
     names = [f.name for f in dataclasses.fields(Params)]
-    return ModelConfig(mode=d["mode"], params=Params(**{k: d["params"][k] for k in names}),
-                       run=RunConfig(**d["run"]), init=InitConfig(**d["init"]),
-                       source=d.get("source", "<run file>"))
+    params = Params(**{k: d["params"][k] for k in names if k in d["params"]})
+    return ModelConfig(mode=d["mode"], params=params, run=RunConfig(**d["run"]), init=InitConfig(**d["init"]),
+                       source=d.get("source", "<run file>"), units=d.get("units", "si"))
 
 
 def apply_overrides(data: dict, overrides) -> dict:
@@ -523,175 +620,5 @@ def load_config(path: str | os.PathLike | None = None, overrides=None) -> ModelC
     return parse_config(apply_overrides(data, overrides), "<defaults>" if path is None else str(path))
 
 
-# ----------------------------------------------------------------------------- [continuum]
-
-# [continuum] physical keys → default (None: required); nondimensional or with units
-_CONT_ND_PHYS = {"alpha": 1.0, "beta": None, "xi": None, "lambda": 1.0, "eta": 1.0,
-                 "rho0": 1.0, "rho_t": None}
-_CONT_DIM_PHYS = {"alpha_per_h": None, "beta_per_h": None, "xi": None,
-                  "lambda_pN_per_um": None, "eta_Pa_s": None, "drag_length_um": 1.0,
-                  "rho0": 1.0, "rho_t": None}
-_CONT_MODEL_KEYS = {"drag", "vertical_transport", "geometry", "units"}
-_CONT_ND_NUM = {"dx", "t_final", "cfl", "initial_radius", "initial_density", "length",
-                "n_frames", "solver", "switch_width"}
-_CONT_DIM_NUM = {"dx_um", "t_final_h", "cfl", "initial_radius_um", "initial_density",
-                 "length_um", "n_frames", "solver", "switch_width"}
-_CONT = "continuum"
-_CONT_NUM = "continuum.numerics"
-
-
-@contextlib.contextmanager
-def _continuum_errors():
-    """Raise the generic checks' `ConfigError` as the continuum's `ContinuumConfigError`
-    (a subclass of it)."""
-    from .models.continuum import ContinuumConfigError
-
-    try:
-        yield
-    except ContinuumConfigError:
-        raise
-    except ConfigError as e:
-        raise ContinuumConfigError(str(e)) from None
-
-
-def _continuum_tables(doc: Mapping[str, Any]):
-    """(the [continuum] table without numerics, the [continuum.numerics] table, units);
-    unknown tables and keys are rejected here."""
-    if "continuum" not in doc or not isinstance(doc["continuum"], Mapping):
-        raise ConfigError("continuum: missing [continuum] table")
-    extra = _first_unknown(sorted(doc), {"continuum"})
-    if extra is not None:
-        raise ConfigError(f"{extra}: unknown top-level table (allowed: [continuum])")
-    t = dict(doc["continuum"])
-    num_t = t.pop("numerics", {})
-    if not isinstance(num_t, Mapping):
-        raise _bad(_CONT, "numerics", num_t, "must be a table", _CONTINUUM_WORDING)
-    units = t.get("units", "nondimensional")
-    if units not in ("nondimensional", "dimensional"):
-        raise _bad(_CONT, "units", units, "must be 'nondimensional' or 'dimensional'",
-                   _CONTINUUM_WORDING)
-    dim = units == "dimensional"
-    allowed = set(_CONT_DIM_PHYS if dim else _CONT_ND_PHYS) | _CONT_MODEL_KEYS
-    k = _first_unknown(t, allowed)
-    if k is not None:
-        raise ConfigError(f"continuum.{k}: unknown key for units = '{units}' (allowed: "
-                          f"{', '.join(sorted(allowed))})")
-    num_keys = _CONT_DIM_NUM if dim else _CONT_ND_NUM
-    k = _first_unknown(num_t, num_keys)
-    if k is not None:
-        raise ConfigError(
-            f"continuum.numerics.{k}: unknown key (allowed: {', '.join(sorted(num_keys))})")
-    return t, num_t, units
-
-
-def _continuum_physics(t, dim: bool) -> dict:
-    """The physical numbers as written (each > 0; ξ ≤ 1, ρ̃t > ρ̃0)."""
-    phys = _CONT_DIM_PHYS if dim else _CONT_ND_PHYS
-    vals = {k: _get_number(t, k, d, _CONT, lower="positive", wording=_CONTINUUM_WORDING)
-            for k, d in phys.items()}
-    if not vals["xi"] <= 1.0:
-        raise _bad(_CONT, "xi", vals["xi"], "must be in (0, 1] (vertical/horizontal footprint)",
-                   _CONTINUUM_WORDING)
-    if not vals["rho_t"] > vals["rho0"]:
-        raise _bad(_CONT, "rho_t", vals["rho_t"], f"must be > rho0 = {vals['rho0']}",
-                   _CONTINUUM_WORDING)
-    return vals
-
-
-def _continuum_model(t, C):
-    """drag (default "total" with vertical transport, else "horizontal"), vertical
-    transport, geometry → `ContinuumModel`."""
-    vt = t.get("vertical_transport", False)
-    drag = _choice(_CONT, "drag", t.get("drag", "total" if vt else "horizontal"), C.DRAG_LAWS,
-                   _CONTINUUM_WORDING)
-    if not isinstance(vt, bool):
-        raise _bad(_CONT, "vertical_transport", vt, "must be true or false", _CONTINUUM_WORDING)
-    geometry = _choice(_CONT, "geometry", t.get("geometry", "planar"), C.GEOMETRIES,
-                       _CONTINUUM_WORDING)
-    return C.ContinuumModel(drag=drag, vertical_transport=vt, geometry=geometry)
-
-
-def _continuum_rates(vals, dim: bool):
-    """(α, β, λ, η) in the internal units: as written (nondimensional), or 1/s, pN/μm and
-    η₂D = η/ℓ_η in pN·s/μm³ (1 Pa = 1 pN/μm²)."""
-    if not dim:
-        return vals["alpha"], vals["beta"], vals["lambda"], vals["eta"]
-    return (vals["alpha_per_h"] / _HOUR, vals["beta_per_h"] / _HOUR, vals["lambda_pN_per_um"],
-            vals["eta_Pa_s"] / vals["drag_length_um"])
-
-
-def _continuum_numerics(num_t, vals, eps, dim: bool, alpha, ell, C):
-    """[continuum.numerics] → `Numerics` in internal units (dimensional keys in μm and h;
-    defaults from `Numerics`, scaled by ℓ = √(D/α), 1/α and ρ̃0)."""
-    N, w, wd = C.Numerics, _CONT_NUM, _CONTINUUM_WORDING
-    cfl = _get_number(num_t, "cfl", N.cfl, w, lower="positive", wording=wd)
-    if cfl > 1.0:
-        raise _bad(w, "cfl", cfl, "must be in (0, 1]", wd)
-    n_frames = int(_get_number(num_t, "n_frames", N.n_frames, w, lower="positive", whole=True,
-                               wording=wd))
-    if n_frames < 9:
-        raise _bad(w, "n_frames", n_frames, "must be ≥ 9", wd)
-    solver = _choice(w, "solver", num_t.get("solver", N.solver), C.SOLVERS, wd)
-    if solver == "tsit5" and eps <= 0:
-        raise _bad(w, "solver", solver, "needs numerics.switch_width > 0 "
-                   "(adaptive steps need a Lipschitz switch)", wd)
-    dens = _get_number(num_t, "initial_density", N.initial_density * vals["rho0"], w,
-                       lower="positive", wording=wd)
-    um, h, hour, ell = ("_um", "_h", _HOUR, ell) if dim else ("", "", 1.0, 1.0)
-    numerics = N(
-        dx=_get_number(num_t, "dx" + um, N.dx * ell, w, lower="positive", wording=wd),
-        t_final=_get_number(num_t, "t_final" + h, N.t_final / alpha / hour, w,
-                            lower="positive", wording=wd) * hour,
-        cfl=cfl,
-        initial_radius=_get_number(num_t, "initial_radius" + um, N.initial_radius * ell, w,
-                                   lower="positive", wording=wd),
-        initial_density=dens,
-        length=_get_number(num_t, "length" + um, 0.0, w, lower="nonnegative",
-                           wording=wd) or None,
-        n_frames=n_frames, solver=solver)
-    if numerics.initial_radius < numerics.dx:
-        raise _bad(w, "initial_radius", numerics.initial_radius, f"must be ≥ dx = {numerics.dx}",
-                   wd)
-    return numerics
-
-
-def parse_continuum_config(doc: Mapping[str, Any], source: str = "<dict>"):
-    """Validate a parsed TOML document (with a ``[continuum]`` table) →
-    `biofilm_jax.models.continuum.ContinuumConfig`.
-
-    Nondimensional keys: alpha, beta, xi, lambda, eta, rho0, rho_t (α = λ = η = 1 and
-    ρ̃0 = 1 by default). Dimensional keys (``units = "dimensional"``): alpha_per_h,
-    beta_per_h, lambda_pN_per_um, eta_Pa_s, drag_length_um (default 1), xi, rho0, rho_t;
-    converted once to μm, pN, s. Model keys: drag, vertical_transport, geometry. A
-    ``[continuum.numerics]`` table holds dx, t_final, cfl, initial_radius,
-    initial_density, length, n_frames, solver, switch_width (dimensional: dx_um,
-    t_final_h, initial_radius_um, length_um). Raises `ContinuumConfigError` (one line).
-    """
-    from .models import continuum as C  # here, so that `import biofilm_jax` skips diffrax
-
-    with _continuum_errors():
-        t, num_t, units = _continuum_tables(doc)
-        dim = units == "dimensional"
-        vals = _continuum_physics(t, dim)
-        model = _continuum_model(t, C)
-        eps = _get_number(num_t, "switch_width", C.default_switch_width(vals["rho0"], vals["rho_t"]),
-                          _CONT_NUM, lower="nonnegative", wording=_CONTINUUM_WORDING)
-        alpha, beta, lam, eta = _continuum_rates(vals, dim)
-        ell = math.sqrt(lam / eta / alpha)
-        numerics = _continuum_numerics(num_t, vals, eps, dim, alpha, ell, C)
-    params = C.make_params(alpha, beta, vals["xi"], lam, eta, vals["rho0"], vals["rho_t"], eps)
-    inputs = dict(vals, units=units, drag=model.drag,
-                  vertical_transport=model.vertical_transport, geometry=model.geometry,
-                  switch_width=eps)
-    out_units = (dict(length_unit="μm", time_unit="s", speed_unit="μm/h", speed_to_output=_HOUR)
-                 if dim else {})
-    return C.ContinuumConfig(params=params, model=model, numerics=numerics, units=units,
-                             inputs=inputs, source=source, **out_units)
-
-
-def load_continuum_config(path):
-    """Read a TOML file → `biofilm_jax.models.continuum.ContinuumConfig` (see
-    `parse_continuum_config`); a missing or invalid file is a `ContinuumConfigError`."""
-    with _continuum_errors():
-        doc = read_toml(path, _CONTINUUM_WORDING)
-    return parse_continuum_config(doc, source=str(path))
+# the continuum model's [continuum] config lives in its own module (re-exported here)
+from .config_continuum import load_continuum_config, parse_continuum_config  # noqa: E402

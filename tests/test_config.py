@@ -213,3 +213,84 @@ def test_continuum_defaults_follow_numerics():
     assert n.t_final == Numerics.t_final / 2.0 and n.length is None
     assert n.initial_density == Numerics.initial_density * 1.1
     assert float(cfg.params.switch_width) == pytest.approx(2e-3 * (1.5 - 1.1), rel=1e-12)
+
+
+# ----------------------------------------------------------------------------- code units (issue 14)
+
+
+def test_seed_code_config_in_code_units():
+    """configs/seed_code.toml: every key unitless, used as written; the split constants."""
+    from biofilm_jax.config import config_from_dict, config_to_dict, time_unit
+
+    cfg = load_config("configs/seed_code.toml")
+    d = cfg.params.to_dict()
+    assert cfg.units == "code" and cfg.mode == "quasi3d"
+    assert (d["R"], d["l0"], d["l_div"], d["E0"], d["E_surface"]) == (1.0, 1.5, 5.0, 1.0, 1.0)
+    assert (d["E_surface_sph"], d["Sigma0"], d["Sigma0_sph"], d["Sigma0_cc"]) == (100.0, 0.1, 0.1, 0.0)
+    assert (d["alpha_mean"], d["alpha_sd"], d["eta1"], d["eta0"]) == (1.0, 0.2, 0.1, 0.001)
+    assert d["delta0"] == pytest.approx((0.1 / 4) ** (2 / 3), rel=1e-14)
+    assert (cfg.run.t_end, cfg.run.frame_interval, cfg.run.division_angle_sd) == (7.5, 0.1, 0.0)
+    assert cfg.run.torque_noise == 5e-9 and cfg.run.scheme == "adaptive"
+    assert cfg.init.founder_length == 2.0
+    back = config_from_dict(json.loads(json.dumps(config_to_dict(cfg))))
+    assert back.units == "code" and back.params.to_dict() == d and back.init == cfg.init
+    assert time_unit("code").time == "t.u." and time_unit("si") == time_unit(None)
+    assert time_unit("si").time_scale == 3600.0
+
+
+def test_si_configs_unchanged_by_the_new_keys():
+    """The new options default to today's behaviour and stay out of the stored config."""
+    from biofilm_jax.config import config_to_dict
+
+    cfg = load_config("configs/default.toml")
+    assert cfg.units == "si" and cfg.run.torque_noise == 0.0 and cfg.init.founder_length is None
+    assert cfg.params.E_surface_sph is None and cfg.params.Sigma0_sph is None and cfg.params.Sigma0_cc is None
+    assert "units" not in config_to_dict(cfg)
+    # in SI, the separate constants and the new options carry units
+    c = parse_config({"params": {"E_surface_sph_kPa": 2.0, "Sigma0_sph_pN_per_um": 3.0, "Sigma0_cc_mN_per_m": 1e-3},
+                      "run": {"torque_noise_pN_um": 1e-3}, "init": {"founder_length_um": 1.6}})
+    assert (c.params.E_surface_sph, c.params.Sigma0_sph, c.params.Sigma0_cc) == (2000.0, 3.0, 1.0)
+    assert c.run.torque_noise == 1e-3 and c.init.founder_length == 1.6
+
+
+_CODE_MIN = {"model": {"units": "code"},
+             "params": {"R": 1.0, "l0": 1.5, "E0": 1.0, "Sigma0": 0.1, "alpha_mean": 1.0, "eta1": 0.1,
+                        "eta0": 0.001},
+             "run": {"t_end": 1.0, "dt": 0.01, "frame_interval": 0.1}}
+
+
+def _with(section, key, value, drop=None):
+    d = {k: dict(v) for k, v in _CODE_MIN.items()}
+    d.setdefault(section, {})
+    if drop:
+        d[section].pop(drop)
+    if key is not None:
+        d[section][key] = value
+    return d
+
+
+@pytest.mark.parametrize("doc, message", [
+    (_with("params", "R_um", 1.0, drop="R"), "params.R_um: code units ([model] units = \"code\") take no unit: write R"),
+    (_with("params", None, None, drop="eta1"), "params.eta1 is missing: code units"),
+    (_with("params", None, None, drop="Sigma0"), "params.Sigma0 is missing"),
+    (_with("run", "t_end_h", 1.0, drop="t_end"), "run.t_end_h = 1.0: code units ([model] units = \"code\") take no unit: write t_end"),
+    (_with("run", None, None, drop="dt"), "run.dt is missing: code units"),
+    (_with("run", "torque_noise", -1.0), "run.torque_noise = -1.0 is not allowed: must be >= 0"),
+    (_with("init", "founder_length_um", 2.0), "init.founder_length_um = 2.0: code units"),
+    (_with("params", "E_surface_sph", 0.0), "params.E_surface_sph = 0 is not allowed: must be > 0"),
+    (_with("params", "Sigma0_cc", -0.1), "params.Sigma0_cc = -0.1 is not allowed: must be >= 0"),
+    (_with("model", "units", "cgs"), "model.units = 'cgs' is not allowed: must be one of si, code"),
+    (_with("run", "frame_interval", 0.001), "run.frame_interval = 0.001 is not allowed: must be >= run.dt = 0.01"),
+])
+def test_code_unit_errors_are_one_line(doc, message):
+    with pytest.raises(ConfigError) as e:
+        parse_config(doc)
+    assert message in str(e.value) and "\n" not in str(e.value)
+
+
+def test_code_units_take_values_as_written():
+    cfg = parse_config(_CODE_MIN)
+    p = cfg.params.to_dict()
+    assert (p["R"], p["alpha_mean"], p["eta0"], cfg.run.t_end, cfg.run.dt) == (1.0, 1.0, 0.001, 1.0, 0.01)
+    assert p["alpha_sd"] == pytest.approx(0.2)  # the seed's relative s.d. unless given
+    assert p["E_surface"] == 1.0 and "E_surface_sph" not in p

@@ -17,7 +17,7 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PKG = ROOT / "biofilm_jax"
 LAYERS = {"physics": 0, "sim": 1, "models": 1, "analysis": 2, "fit": 2, "viz": 3, "cli": 4}
-TOP = {"params", "config", "io", "errors"}
+TOP = {"params", "config", "config_continuum", "io", "errors"}
 HOST_LIBS = {"h5py", "matplotlib", "tqdm"}
 HOST_OK = {"sim/run.py", "sim/sweep.py"}  # the host drivers (progress bars; run files through io)
 MAX_FUNCTION, MAX_MODULE = 80, 700

@@ -219,7 +219,8 @@ def exponential_scale(sizes) -> float:
 
 def avalanche_analysis(events: dict, centre, l_f: float, *, t_f=None, dr_bin: float = None,
                        dt_bin: float = None, r_max: float = None, t_max: float = None,
-                       resolution: float = 0.0, n_copies: int = N_NULL_COPIES, seed: int = 0) -> dict:
+                       resolution: float = 0.0, n_copies: int = N_NULL_COPIES, seed: int = 0,
+                       time_scale: float = 1.0) -> dict:
     """Supplementary Figs. 8–9 for a set of reorientation events.
 
     Args:
@@ -233,6 +234,9 @@ def avalanche_analysis(events: dict, centre, l_f: float, *, t_f=None, dr_bin: fl
       dr_bin, dt_bin: bins of the joint distribution (default ℓ_f/2 and the smallest
         spacing of the events' distinct times — the frame interval —, at least 10 s);
         r_max, t_max: extents (default 8 ℓ_f and 40 Δt bins, at least 2 h).
+      time_scale: the run's time unit per second of the seed's time scales above
+        (10 s, 60 s, 2 h, the 1-h lag window of `facilitation_time`): 1 for runs in s;
+        a code-units run passes its doubling time over the seed's (35 min).
     Returns:
       dict: ``r_edges``, ``t_edges``, ``P`` and ``P_null`` (Kr, Kt) P(Δr,Δt)/Δr,
       ``t_f`` (s), ``t_f_measured`` bool, ``l_f``, ``sizes`` (C,), ``null_sizes``,
@@ -244,10 +248,10 @@ def avalanche_analysis(events: dict, centre, l_f: float, *, t_f=None, dr_bin: fl
     E = len(t)
     if dt_bin is None:
         ut = np.unique(t)
-        dt_bin = max(10.0, float(np.min(np.diff(ut)))) if len(ut) > 1 else 60.0
+        dt_bin = max(10.0 * time_scale, float(np.min(np.diff(ut)))) if len(ut) > 1 else 60.0 * time_scale
     dr_bin = 0.5 * l_f if dr_bin is None else dr_bin
     r_max = 8.0 * l_f if r_max is None else r_max
-    t_max = max(40 * dt_bin, 7200.0) if t_max is None else t_max
+    t_max = max(40 * dt_bin, 7200.0 * time_scale) if t_max is None else t_max
     r_edges = np.arange(0.0, r_max + 0.5 * dr_bin, dr_bin)
     t_edges = np.arange(0.0, t_max + 0.5 * dt_bin, dt_bin)
     dr, dt = pair_separations(xy, t)
@@ -256,7 +260,7 @@ def avalanche_analysis(events: dict, centre, l_f: float, *, t_f=None, dr_bin: fl
     Pn = joint_radial_distribution(drn, dtn, r_edges, t_edges)
     measured = t_f is None
     if t_f is None:
-        t_f = facilitation_time(dr, dt, drn, dtn, l_f, resolution=resolution)
+        t_f = facilitation_time(dr, dt, drn, dtn, l_f, resolution=resolution, t_window=3600.0 * time_scale)
         if not np.isfinite(t_f):
             t_f, measured = float(dt_bin), False
     labels, sizes = avalanches(xy, t, l_f, t_f)

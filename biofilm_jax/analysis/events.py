@@ -78,7 +78,8 @@ def track_table(frames, params, *, forces: bool = True, progress: bool = False) 
     return out
 
 
-def check_frame_interval(times, max_interval: float = MAX_EVENT_FRAME_INTERVAL, *, warn=True):
+def check_frame_interval(times, max_interval: float = MAX_EVENT_FRAME_INTERVAL, *, warn=True,
+                         rerun_key: str = "run.frame_interval_min", rerun_scale: float = 60.0):
     """Warn (`FrameIntervalWarning`) when frames are too far apart for reorientation
     events.
 
@@ -92,6 +93,9 @@ def check_frame_interval(times, max_interval: float = MAX_EVENT_FRAME_INTERVAL, 
     events are found (cells that tip within a frame of their birth are missed) and t_f
     comes out 50 % longer; at 5 min, 29 % and 3×.
 
+    ``rerun_key``, ``rerun_scale``: the config key the message suggests and its unit in
+    the times' units (code units: "run.frame_interval", 1).
+
     Returns:
       the warning message, or None if the largest interval is fine.
     """
@@ -103,7 +107,7 @@ def check_frame_interval(times, max_interval: float = MAX_EVENT_FRAME_INTERVAL, 
         return None
     msg = (f"frame interval {worst:g} s is coarser than {max_interval:g} s: reorientation "
            f"times t_r, pressures p_r and the avalanche analysis are resolved only to one "
-           f"frame; rerun with e.g. --set run.frame_interval_min={max_interval / 60:g}")
+           f"frame; rerun with e.g. --set {rerun_key}={max_interval / rerun_scale:g}")
     if warn:
         warnings.warn(msg, FrameIntervalWarning, stacklevel=2)
     return msg

@@ -15,9 +15,9 @@ import numpy as np
 from ..config import config_from_dict
 from ..errors import RunFileError
 from ..io import RunFile
-from ..params import MODES, Params, seed_defaults
+from ..params import MODES, OPTIONAL, SEED_T_DOUBLE, Params, seed_defaults
 from .correlations import avalanche_analysis
-from .events import check_frame_interval, reorientation_events, track_table
+from .events import MAX_EVENT_FRAME_INTERVAL, check_frame_interval, reorientation_events, track_table
 from .forces import cell_contact_forces
 from .frame import (
     colony_centre,
@@ -64,7 +64,7 @@ def params_from_config(config: dict) -> Params:
     """
     cfg = config if isinstance(config, dict) else {}
     given = cfg.get("params", {})
-    names = [f.name for f in dataclasses.fields(Params)]
+    names = [f.name for f in dataclasses.fields(Params) if f.name not in OPTIONAL]
     if all(k in given for k in names) and all(k in cfg for k in ("mode", "run", "init")):
         return config_from_dict(cfg).params
     mode = cfg.get("mode", "quasi3d")
@@ -125,10 +125,14 @@ class RunAnalysis:
 
         density, counts, edges = self.pnz
         ev = self.events
+        code = isinstance(self.config, dict) and self.config.get("units") == "code"
         out = {
             "path": self.path,
-            "units": {"length": "um", "time": "s", "force": "pN", "pressure": "pN/um",
-                      "expansion_speed": "um/h"},
+            "units": ({k: "code" for k in ("length", "time", "force", "pressure")}
+                      | {"expansion_speed": "code (speed_um_per_s: length/time)", "system": "code"}
+                      if code else
+                      {"length": "um", "time": "s", "force": "pN", "pressure": "pN/um",
+                       "expansion_speed": "um/h"}),
             "t": lst(self.t),
             "n_alive": lst(self.n_alive, int),
             "n_removed": lst(self.n_removed, int),
@@ -234,12 +238,18 @@ def analyze_run(path, *, forces: bool = True, fit_window=None, dr: float = 2.0,
     rfin, nfin, lfin = frame_arrays(fin)
     table = track_table(frames, params, forces=forces, progress=progress)
     frame_interval = float(np.median(np.diff(t))) if len(t) > 1 else float("nan")
-    msg = check_frame_interval(t, warn=warn) if forces else None
+    # code units: the seed's time scales (in s) as fractions of its doubling time
+    code = isinstance(rf.config, dict) and rf.config.get("units") == "code"
+    ts = float(params.t_double) / SEED_T_DOUBLE if code else 1.0
+    msg = (check_frame_interval(t, MAX_EVENT_FRAME_INTERVAL * ts, warn=warn,
+                                **(dict(rerun_key="run.frame_interval", rerun_scale=1.0) if code else {}))
+           if forces else None)
     events = reorientation_events(table)
     aval = None
     if forces and len(events["t_r"]):
         aval = avalanche_analysis(events, centres[-1], l_div, t_f=t_f, seed=seed,
-                                  dt_bin=max(10.0, frame_interval), resolution=frame_interval)
+                                  dt_bin=max(10.0 * ts, frame_interval), resolution=frame_interval,
+                                  time_scale=ts)
     n_div = np.asarray(rf.n_divisions)[ks]
     return RunAnalysis(
         path=str(path), config=rf.config, R=R, l_div=l_div, n_founders=n_founders, t=t,

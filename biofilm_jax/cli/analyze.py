@@ -33,29 +33,37 @@ def _error(msg: str, code: int) -> int:
 
 
 def _print_summary(s: dict) -> None:
-    h = 3600.0
+    code = s["units"].get("system") == "code"
+    h, hu, L, sp, spk = ((1.0, "t.u.", "l.u.", "l.u./t.u.", "speed_um_per_s") if code
+                         else (3600.0, "h", "μm", "μm/h", "speed_um_per_h"))
     t = s["t"]
-    print(f"analysis of {s['path']}  (units: μm, s; speeds μm/h)")
-    print(f"  frames                 {len(t):8d}   (0 – {t[-1] / h:.2f} h, every "
-          f"{s['frame_interval_s'] or 0:g} s)")
+    print(f"analysis of {s['path']}  (units: "
+          + ("code units (as in its config)" if code else "μm, s; speeds μm/h") + ")")
+    print(f"  frames                 {len(t):8d}   (0 – {t[-1] / h:.2f} {hu}, every "
+          f"{s['frame_interval_s'] or 0:g} {'t.u.' if code else 's'})")
     print(f"  cells alive / surface  {s['n_alive'][-1]:8d} / {s['n_surface'][-1]}")
     print(f"  removed / born         {s['n_removed'][-1]:8d} / {s['n_born'][-1]}")
     print(f"  vertical fraction      {100 * s['vertical_fraction'][-1]:8.1f} %  of surface cells (final)")
     to = s["t_onset"]
-    print(f"  onset (≥ 5 % vertical) {'never' if to is None else f'{to / h:8.2f} h'}")
-    print(f"  edge radius            {s['radius'][-1]:8.2f} μm (final)")
+    print(f"  onset (≥ 5 % vertical) {'never' if to is None else f'{to / h:8.2f} {hu}'}")
+    print(f"  edge radius            {s['radius'][-1]:8.2f} {L} (final)")
     e = s["expansion_speed"]
-    print(f"  expansion speed        {e['speed_um_per_h']:8.3f} ± {e['stderr_um_per_h']:.3f} μm/h "
-          f"(fit {e['window_h'][0]:.2f}–{e['window_h'][1]:.2f} h, {e['n_frames']} frames)")
+    w0, w1 = (e["window_s"] if code else e["window_h"])
+    se = e["stderr_um_per_h"]
+    se = "n/a" if se is None else f"{se / (3600.0 if code else 1.0):.3f}"
+    print(f"  expansion speed        {e[spk]:8.3f} ± {se} {sp} "
+          f"(fit {w0:.2f}–{w1:.2f} {hu}, {e['n_frames']} frames)")
     if "mean_surface_pressure_final" in s:
-        print(f"  mean surface pressure  {s['mean_surface_pressure_final']:8.2f} pN/μm (final)")
+        print(f"  mean surface pressure  {s['mean_surface_pressure_final']:8.2f} "
+              f"{'(code units)' if code else 'pN/μm'} (final)")
     print(f"  reorientation events   {s['n_reorientation_events']:8d}")
     if "mean_avalanche_size" in s:
         tf = s["t_f_s"]
         print(f"  mean avalanche size    {s['mean_avalanche_size']:8.3f}   (null model "
-              f"{s['null_mean_avalanche_size']:.3f}; t_f = {tf / 60:.2f} min"
-              f"{'' if s['t_f_measured'] else ' (default: no excess correlation)'}, "
-              f"ℓ_f = {s['l_f_um']:.2f} μm)")
+              f"{s['null_mean_avalanche_size']:.3f}; t_f = "
+              + (f"{tf:.3g} t.u." if code else f"{tf / 60:.2f} min")
+              + f"{'' if s['t_f_measured'] else ' (default: no excess correlation)'}, "
+              f"ℓ_f = {s['l_f_um']:.2f} {L})")
     for w in s["warnings"]:
         print(f"  warning: {w}")
 

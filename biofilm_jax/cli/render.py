@@ -55,6 +55,19 @@ def _check_args(args, rf):
     return views, k
 
 
+def _render_code_units(rf, k, out, views, when):
+    """`render.render_frame` of frame k of a code-units run, titled in its time unit."""
+    from ..analysis import params_from_config
+    from ..physics.surface import is_vertical
+    from ..viz import render
+
+    fr = rf.frame(k)
+    nv = int(is_vertical(fr["n"]).sum()) if len(fr["n"]) else 0
+    fig = render.render_frame(fr, float(params_from_config(rf.config).R), out, views=views,
+                              title=f"{when}, N = {len(fr['l'])} cells ({nv} vertical)")
+    render.pyplot().close(fig)
+
+
 def cmd_render(args) -> int:
     """Handler of ``biofilm-jax render``; returns the exit code."""
     from ..analysis import open_run
@@ -64,11 +77,16 @@ def cmd_render(args) -> int:
     rf = open_run(path)  # RunFileError, and ConfigError below: one line by cli.main
     views, k = _check_args(args, rf)
     picture = args.out is not None or args.movie is None
+    code = isinstance(rf.config, dict) and rf.config.get("units") == "code"
+    when = f"t = {rf.times[k]:.2f} t.u." if code else f"t = {rf.times[k] / 3600.0:.2f} h"
     try:
         if picture:
             out = args.out or f"{os.path.splitext(path)[0]}_frame{k % rf.n_frames}.png"
-            render.render_run(path, k, out, views=views or ("top", "perspective"))
-            print(f"frame {k % rf.n_frames} (t = {rf.times[k] / 3600.0:.2f} h) written to {out}")
+            if code:  # the title in the run's own time unit (code units), not hours
+                _render_code_units(rf, k, out, views or ("top", "perspective"), when)
+            else:
+                render.render_run(path, k, out, views=views or ("top", "perspective"))
+            print(f"frame {k % rf.n_frames} ({when}) written to {out}")
         if args.movie:
             n = render.render_movie(path, args.movie, fps=args.fps, views=views or ("top",),
                                     progress=not args.quiet)

@@ -24,6 +24,12 @@ _PARAM_ROWS = [
     ("eta0", "Pa·s", "ambient viscosity η0 (S15)"),
     ("eta1", "Pa·s", "surface drag coefficient η1 (S15)"),
 ]
+# the optional constants (shown when a config gives them)
+_OPTIONAL_ROWS = [
+    ("E_surface_sph", "Pa", "stiffness of the spherical term of S9 (E_2)"),
+    ("Sigma0_sph", "pN/μm", "adhesion of the spherical term of S11 (A_2)"),
+    ("Sigma0_cc", "pN/μm", "cell–cell adhesion (A_0)"),
+]
 
 
 def _cmd_params(args) -> int:
@@ -35,17 +41,23 @@ def _cmd_params(args) -> int:
     if args.json:
         print(json.dumps(d, indent=2))
         return 0
-    print(f"parameters from {cfg.source} (mode: {cfg.mode}); units μm, pN, s")
-    for key, unit, text in _PARAM_ROWS:
-        print(f"  {key:<11} {d[key]:>14.6g}  {unit:<6} {text}")
-    print(f"  {'t_double':<11} {d['t_double'] / 60:>14.6g}  {'min':<6} (same, in minutes)")
+    code = cfg.units == "code"
+    print(f"parameters from {cfg.source} (mode: {cfg.mode}); units "
+          + ("code (dimensionless, as written)" if code else "μm, pN, s"))
+    for key, unit, text in _PARAM_ROWS + _OPTIONAL_ROWS:
+        if key in d:
+            print(f"  {key:<13} {d[key]:>14.6g}  {'' if code else unit:<6} {text}")
+    if not code:
+        print(f"  {'t_double':<13} {d['t_double'] / 60:>14.6g}  {'min':<6} (same, in minutes)")
     return 0
 
 
-def _print_summary(res, header):
-    s = res.summary
+def _print_summary(res, header, units="si"):
+    from ..config import time_unit
+
+    s, u = res.summary, time_unit(units)
     print(header)
-    print(f"  simulated time     {s['t'] / 3600:10.3f} h")
+    print(f"  simulated time     {s['t'] / u.time_scale:10.3f} {u.time}")
     print(f"  cells alive        {s['n_alive']:10d}   (on the surface: {s['n_surface']})")
     print(f"  cells removed      {s['n_removed']:10d}   (quasi-3D: detached from the surface)")
     print(f"  divisions          {s['n_divisions']:10d}")
@@ -55,7 +67,7 @@ def _print_summary(res, header):
         print(f"  run file           {res.path}")
 
 
-def _session(start, out: str, header) -> int:
+def _session(start, out: str, header, units="si") -> int:
     """Run ``start()`` (a simulate or resume) with the progress bar; Ctrl-C and a failed
     step end with one line saying what the run file holds and how to go on."""
     compilation_cache()
@@ -68,7 +80,7 @@ def _session(start, out: str, header) -> int:
     except SimulationError as e:
         print(f"biofilm-jax: error: {e}; {out} holds every frame before", file=sys.stderr)
         return 1
-    _print_summary(res, header(res))
+    _print_summary(res, header(res), units() if callable(units) else units)
     return 0
 
 
@@ -81,8 +93,9 @@ def _cmd_run(args) -> int:
         overrides.append(f"run.seed={args.seed}")
     cfg = load_config(args.config, overrides)
     out = args.out or (os.path.splitext(os.path.basename(args.config))[0] + ".h5")
+    dt = f"{cfg.run.dt:g} s" if cfg.units == "si" else f"{cfg.run.dt:g} (code units)"
     return _session(lambda: simulate(cfg, out, progress=not args.quiet), out,
-                    lambda res: f"run {cfg.source} ({cfg.mode}, {cfg.run.scheme}, dt = {cfg.run.dt:g} s)")
+                    lambda res: f"run {cfg.source} ({cfg.mode}, {cfg.run.scheme}, dt = {dt})", cfg.units)
 
 
 def _cmd_resume(args) -> int:
@@ -92,7 +105,7 @@ def _cmd_resume(args) -> int:
     RunFile(args.run)  # a missing or unreadable file: one line (errors.RunFileError) before any JAX work
     t_end = None if args.t_end_h is None else args.t_end_h * 3600.0
     return _session(lambda: resume(args.run, progress=not args.quiet, t_end=t_end), args.run,
-                    lambda res: f"resumed {args.run}")
+                    lambda res: f"resumed {args.run}", lambda: RunFile(args.run).config.get("units", "si"))
 
 
 def register(sub) -> None:

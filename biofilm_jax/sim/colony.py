@@ -46,7 +46,8 @@ from .loops import any_member, repeated
 from .schemes import Scheme, SemiImplicit, scheme_named
 from .state import CellState
 
-__all__ = ["Events", "StepOptions", "SimCarry", "new_carry", "colony_step", "run_chunk", "simulate_dense", "empty_events", "detached", "chunk_status", "MAX_MOVE"]
+__all__ = ["Events", "StepOptions", "SimCarry", "new_carry", "colony_step", "run_chunk", "simulate_dense", "empty_events", "detached", "chunk_status", "MAX_MOVE",
+           "torque_noise_forces"]
 
 #: Largest displacement (in units of R) any point of a cell may make in one step: an
 #: unstable step grows geometrically and crosses it within a few steps, while the fast but
@@ -62,6 +63,9 @@ class StepOptions:
       mode: "quasi3d" removes detached cells, "full3d" keeps them.
       scheme: a `schemes.Scheme` (or its name: "semi_implicit", "euler", "adaptive").
       division_angle_sd: s.d. (rad) of a random in-plane turn of each daughter.
+      torque_noise: amplitude of a random generalized force on each live cell's n,
+        uniform in ±torque_noise per component, redrawn every step and keyed by the
+        step number and the cell id (`torque_noise_forces`); 0 skips it at trace time.
       batch_axis: the name of the vmapped axis of a batch of colonies (`batch`), over
         which the step's skip conditions are ORed (`loops.any_member`); None: one colony.
     """
@@ -70,6 +74,7 @@ class StepOptions:
     scheme: Scheme = SemiImplicit()
     division_angle_sd: float = 0.0
     batch_axis: str | None = None
+    torque_noise: float = 0.0
 
     def __post_init__(self):
         if isinstance(self.scheme, str):
@@ -217,6 +222,16 @@ def _divide(before: CellState, next_id, t, ev: Events, params, key, opts: StepOp
     return cells, dataclasses.replace(ev, n_div=ev.n_div + n_new), n_new, status, target, ok
 
 
+def torque_noise_forces(key, t, dt, cells: CellState, amplitude):
+    """(N, 3) uniform noise in ±amplitude on G for the step starting at t: keyed by the
+    step number round(t/dt) and each cell's id (so independent of capacity, chunking and
+    slot order); 0 in empty slots."""
+    step = jnp.round(t / dt).astype(jnp.int32)
+    k = jax.random.fold_in(jax.random.fold_in(key, 2**31 - 2), step)
+    draw = jax.vmap(lambda i: jax.random.uniform(jax.random.fold_in(k, i), (3,), cells.r.dtype, -1.0, 1.0))
+    return jnp.where(cells.alive[:, None], amplitude * draw(cells.id), 0.0)
+
+
 def colony_step(carry: SimCarry, ps, params, dt, key, opts: StepOptions):
     """One full step: mechanics (the scheme's ``advance``), removal (quasi-3D), growth
     (exact S4), division.
@@ -226,7 +241,11 @@ def colony_step(carry: SimCarry, ps, params, dt, key, opts: StepOptions):
     Returns (carry, ps).
     """
     c = carry.cells
-    adv = opts.scheme.advance(c, ps, params, dt, carry.h)
+    if opts.torque_noise > 0:
+        noise = torque_noise_forces(key, carry.t, dt, c, opts.torque_noise)
+        adv = opts.scheme.advance(c, ps, params, dt, carry.h, noise)
+    else:
+        adv = opts.scheme.advance(c, ps, params, dt, carry.h)
     r, n, ps = adv.r, adv.n, adv.ps
     t = carry.t + dt
     ev = carry.events

@@ -72,7 +72,8 @@ def run_dtype(name: str):
 def initial_carry(cfg, dtype, capacity: int, key):
     """Founders (config [init]) in a carry of the given capacity: ``init.n_cells`` cells on
     a square lattice of pitch ``init.spacing`` at rest height R − δ0 (S13), horizontal,
-    the first along x and the others at random in-plane angles."""
+    the first along x and the others at random in-plane angles; cylinder length
+    ``init.founder_length`` (None: ℓ0)."""
     p = cfg.params
     m = cfg.init.n_cells
     side = int(math.ceil(math.sqrt(m)))
@@ -84,7 +85,8 @@ def initial_carry(cfg, dtype, capacity: int, key):
     n = np.stack([np.cos(phi), np.sin(phi), np.zeros(m)], 1)
     z = float(p.R) - float(p.delta0)
     r = np.c_[xy, np.full(m, z)]
-    state = make_state(r, n, float(p.l0), 0.0, capacity=capacity, dtype=dtype)
+    l_found = getattr(cfg.init, "founder_length", None)
+    state = make_state(r, n, float(p.l0 if l_found is None else l_found), 0.0, capacity=capacity, dtype=dtype)
     alpha = alpha_for_ids(key, state.id, p.astype(dtype))
     state = state.replace(alpha=jnp.where(state.alive, alpha, 0.0))
     return new_carry(state, h=cfg.run.dt, next_id=m)
@@ -125,7 +127,8 @@ class Run:
         self.key = jax.random.PRNGKey(cfg.run.seed) if key is None else key
         self.params = cfg.params.astype(self.dtype)
         scheme = scheme_named(cfg.run.scheme, tol=float(cfg.run.tol), max_substeps=int(cfg.run.max_substeps))
-        self.opts = StepOptions(mode=cfg.mode, scheme=scheme, division_angle_sd=float(cfg.run.division_angle_sd))
+        self.opts = StepOptions(mode=cfg.mode, scheme=scheme, division_angle_sd=float(cfg.run.division_angle_sd),
+                                torque_noise=float(getattr(cfg.run, "torque_noise", 0.0)))
         self.dt = float(cfg.run.dt)
         self.steps_per_frame = max(1, int(round(cfg.run.frame_interval / self.dt)))
         self.frame_dt = self.steps_per_frame * self.dt
@@ -266,18 +269,21 @@ class Run:
         """Raise the typed error of the chunk's first failure bit, if any."""
         status = Status(int(new.status))
         t0, t1, dt = float(start.t), float(start.t) + n_steps * self.dt, self.dt
+        code = getattr(self.cfg, "units", "si") == "code"
+        s_, dt_key = ("", "run.dt") if code else (" s", "run.dt_s")  # code units: no unit
         if status & Status.NON_FINITE:
             self.locate_blowup(start, n_steps)
         if status & Status.SUBSTEPS:
             s = self.opts.scheme
             raise StepTooLargeError(
                 f"the adaptive scheme could not reach tol = {s.tol:g} R within {s.max_substeps} substeps of "
-                f"a step of dt = {dt:g} s between t = {t0:g} s and {t1:g} s: reduce run.dt_s or loosen run.tol_R")
+                f"a step of dt = {dt:g}{s_} between t = {t0:g}{s_} and {t1:g}{s_}: reduce {dt_key}, raise "
+                "run.max_substeps or loosen run.tol_R")
         if status & Status.TOO_FAR:
             raise StepTooLargeError(
-                f"a cell moved {float(new.max_move):.3g} μm in one step of dt = {dt:g} s between "
-                f"t = {t0:g} s and {t1:g} s (more than {MAX_MOVE:g} R): the step is too large "
-                "for the mechanics (or the cells overlap too much); reduce run.dt_s")
+                f"a cell moved {float(new.max_move):.3g}{' l.u.' if code else ' μm'} in one step of dt = "
+                f"{dt:g}{s_} between t = {t0:g}{s_} and {t1:g}{s_} (more than {MAX_MOVE:g} R): the step is "
+                f"too large for the mechanics (or the cells overlap too much); reduce {dt_key}")
 
     def locate_blowup(self, start, n_steps: int):
         """Replay a chunk one step at a time; raise `NonFiniteStateError` at the first
@@ -307,18 +313,25 @@ class _Progress:
         t_start: simulated time (s) of the start state, for the speed."""
         from tqdm.auto import tqdm
 
+        from ..config import time_unit
+
+        self.units = u = time_unit(getattr(cfg, "units", "si"))
         self.R, self.t_start, self.wall0 = float(cfg.params.R), t_start, time.perf_counter()
-        self.bar = tqdm(total=round(cfg.run.t_end / 3600, 4), unit="h", disable=not enabled, desc="biofilm",
-                        bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} h sim [{elapsed}<{remaining}{postfix}]")
-        self.bar.update(round(t_frame / 3600, 4))
+        self.bar = tqdm(total=round(cfg.run.t_end / u.time_scale, 4), unit=u.time, disable=not enabled,
+                        desc="biofilm",
+                        bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} " + u.time
+                        + " sim [{elapsed}<{remaining}{postfix}]")
+        self.bar.update(round(t_frame / u.time_scale, 4))
 
     def show(self, carry, cells):
         s = summarize_cells(cells, self.R)
         t = float(carry.t)
-        speed = (t - self.t_start) / 60.0 / max(1e-9, time.perf_counter() - self.wall0)
+        si = self.units.time == "h"
+        speed = (t - self.t_start) / (60.0 if si else 1.0) / max(1e-9, time.perf_counter() - self.wall0)
         self.bar.set_postfix_str(f"{s['n_alive']} cells, {int(carry.n_removed)} removed, "
-                                 f"vertical {100 * s['vertical_fraction']:.0f}%, {speed:.1f} sim-min/s")
-        self.bar.update(min(self.bar.total, round(t / 3600, 4)) - self.bar.n)  # no drift of rounding
+                                 f"vertical {100 * s['vertical_fraction']:.0f}%, "
+                                 + (f"{speed:.1f} sim-min/s" if si else f"{speed:.3g} sim-t.u./s"))
+        self.bar.update(min(self.bar.total, round(t / self.units.time_scale, 4)) - self.bar.n)  # no drift
 
     def close(self):
         self.bar.close()

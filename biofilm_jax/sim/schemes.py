@@ -94,8 +94,10 @@ class _Terms(NamedTuple):
     kappa: Any
 
 
-def _terms(cells: CellState, pairs, params, stiffness: bool) -> _Terms:
+def _terms(cells: CellState, pairs, params, stiffness: bool, noise=None) -> _Terms:
     F, G, S, surface = mechanics_forces(cells, pairs, params, stiffness=stiffness)
+    if noise is not None:  # a random generalized force on n (`colony.StepOptions.torque_noise`)
+        G = G + noise
     K = friction_coefficients(cells.r, cells.n, cells.l, params)
     kappa = jnp.maximum(jnp.sum(cells.n * G, -1), 0.0)  # curvature of |n| = 1
     return _Terms(F, G, K, S, surface, kappa)
@@ -116,14 +118,15 @@ class Scheme:
     name: ClassVar[str]
     order: ClassVar[int]
 
-    def advance(self, cells: CellState, ps, params, dt, h) -> Advance:
+    def advance(self, cells: CellState, ps, params, dt, h, noise=None) -> Advance:
         """Advance the live cells over dt (s); ``ps`` supplies the pairs and is refreshed
-        (re-pruned when needed) before each force evaluation; h is the `Adaptive` substep."""
+        (re-pruned when needed) before each force evaluation; h is the `Adaptive` substep;
+        ``noise``: None, or an (N, 3) generalized force added to G over the whole step."""
         ps, pairs = ps.refresh(cells, params)
-        r, n, move = self.displace(cells, pairs, params, dt)
+        r, n, move = self.displace(cells, pairs, params, dt, noise)
         return Advance(r, n, ps, move, h, jnp.int32(1), jnp.asarray(False))
 
-    def displace(self, cells: CellState, pairs, params, dt):
+    def displace(self, cells: CellState, pairs, params, dt, noise=None):
         """(r, n, move) after one step of dt on the given pairs."""
         raise NotImplementedError
 
@@ -135,8 +138,8 @@ class Euler(Scheme):
     name: ClassVar[str] = "euler"
     order: ClassVar[int] = 1
 
-    def displace(self, cells, pairs, params, dt):
-        t = _terms(cells, pairs, params, stiffness=False)
+    def displace(self, cells, pairs, params, dt, noise=None):
+        t = _terms(cells, pairs, params, stiffness=False, noise=noise)
         rdot, ndot = velocities(t.F, t.G, cells.n, t.K)
         return _moved(cells, dt * rdot, dt * ndot)
 
@@ -148,8 +151,8 @@ class SemiImplicit(Scheme):
     name: ClassVar[str] = "semi_implicit"
     order: ClassVar[int] = 1
 
-    def displace(self, cells, pairs, params, dt):
-        return self.displace_with(cells, _terms(cells, pairs, params, stiffness=True), dt)
+    def displace(self, cells, pairs, params, dt, noise=None):
+        return self.displace_with(cells, _terms(cells, pairs, params, stiffness=True, noise=noise), dt)
 
     @staticmethod
     def displace_with(cells, t: _Terms, dt):
@@ -184,7 +187,7 @@ class Adaptive(Scheme):
     name: ClassVar[str] = "adaptive"
     order: ClassVar[int] = 2
 
-    def advance(self, cells, ps, params, dt, h) -> Advance:
+    def advance(self, cells, ps, params, dt, h, noise=None) -> Advance:
         R, c0 = params.R, cells
         implicit = SemiImplicit()
 
@@ -197,10 +200,10 @@ class Adaptive(Scheme):
             h = jnp.minimum(h, dt - t_done)
             c = c0.replace(r=r, n=n)
             ps, pairs = ps.refresh(c, params)
-            terms = _terms(c, pairs, params, stiffness=True)  # shared by h and h/2
+            terms = _terms(c, pairs, params, stiffness=True, noise=noise)  # shared by h and h/2
             r1, n1, _ = implicit.displace_with(c, terms, h)
             rh, nh, _ = implicit.displace_with(c, terms, 0.5 * h)
-            r2, n2, _ = implicit.displace(c.replace(r=rh, n=nh), pairs, params, 0.5 * h)
+            r2, n2, _ = implicit.displace(c.replace(r=rh, n=nh), pairs, params, 0.5 * h, noise)
             err_cell = centre_line_move(r2 - r1, n2 - n1, c0.l)
             err = jnp.max(jnp.where(c0.alive, err_cell, 0.0)) / R
             ok = err <= self.tol
@@ -219,7 +222,7 @@ class Adaptive(Scheme):
             cond, body, (c0.r, c0.n, ps, zero, jnp.minimum(h, dt), jnp.int32(0), jnp.zeros_like(c0.l)))
         return Advance(r, n, ps, move, h, k, t_done < dt * (1 - 1e-9))
 
-    def displace(self, cells, pairs, params, dt):
+    def displace(self, cells, pairs, params, dt, noise=None):
         raise TypeError("Adaptive takes substeps of its own: call advance(), not displace()")
 
 
