@@ -68,7 +68,7 @@ def _cmd_sweep(args) -> int:
     from ..sim.sweep import simulate_batch
 
     try:
-        res = simulate_batch(members, out, progress=not args.quiet)
+        res = simulate_batch(members, out, progress=not args.quiet, vector_width=args.vector_width)
     except KeyboardInterrupt:
         print(f"\ninterrupted: {out} holds every member's frames up to the last chunk written; "
               f"run the same command again to resume", file=sys.stderr)
@@ -104,6 +104,8 @@ def register(sub) -> None:
     p.add_argument("--out", help="directory of the member run files (default: CONFIG's name + _sweep)")
     p.add_argument("--plots", metavar="DIR", help="write the metrics against each swept key as PNGs")
     p.add_argument("--json", action="store_true", help="print the table as JSON")
+    p.add_argument("--vector-width", type=int, metavar="K",
+                   help="members vmapped together on a device (default: 1 on a CPU, all on a GPU)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     g = p.add_argument_group("several hosts (jax.distributed; the same command on every host, "
                              "a directory every host sees)")

@@ -41,7 +41,8 @@ from .colony import empty_events, run_chunk
 from .neighbors import NeighborGrid
 from .run import JAXMD_SKIN, Run, initial_carry, run_dtype
 
-__all__ = ["Batch", "MemberFailure", "run_chunk_batch", "stack", "member", "BATCH_AXIS", "DEVICE_AXIS"]
+__all__ = ["Batch", "MemberFailure", "run_chunk_batch", "default_vector_width", "stack", "member", "BATCH_AXIS",
+           "DEVICE_AXIS"]
 
 #: The vmapped axis of the members on one device (the step's ``StepOptions.batch_axis``).
 BATCH_AXIS = "member"
@@ -74,22 +75,37 @@ def _on_mesh(tree, split: bool):
         np.shape(x), sharding, lambda idx, x=np.asarray(x): x[idx]), tree)
 
 
-@partial(jax.jit, static_argnames=("n_steps", "opts", "contact_size"))
-def run_chunk_batch(carry, nbrs, origin, park, skin, params, dt, keys, n_steps: int, opts, contact_size: int):
+def default_vector_width(per_device: int) -> int:
+    """Members vmapped together on one device: all of them on an accelerator; one at a time
+    on a CPU, where a vector of members buys nothing (each op already spans the cells) and
+    costs every member the branches any of them takes (re-prune, divide, remove)."""
+    return 1 if jax.default_backend() == "cpu" else per_device
+
+
+@partial(jax.jit, static_argnames=("n_steps", "opts", "contact_size", "width"))
+def run_chunk_batch(carry, nbrs, origin, park, skin, params, dt, keys, n_steps: int, opts, contact_size: int,
+                    width: int = 1):
     """`colony.run_chunk` for every member of a batch, in one program.
 
     ``carry``, ``nbrs``, ``params`` and ``keys`` have a leading batch axis B (a multiple
     of the device count); ``origin`` (2,), ``park`` (N, 2), ``skin`` and ``dt`` are shared.
     The batch axis is split over ``jax.devices()`` (``shard_map``); on each device the
-    members are vmapped with ``opts.batch_axis`` = `BATCH_AXIS`.  Returns (carry, ps),
+    members run in groups of ``width`` (which divides the members per device), one group
+    after another (``lax.map``), the members of a group vmapped with ``opts.batch_axis`` =
+    `BATCH_AXIS` (width 1: no vmap, each member's branches its own).  Returns (carry, ps),
     stacked.
     """
-    opts = dataclasses.replace(opts, batch_axis=BATCH_AXIS)
-
     def on_device(c, nb, p, k, origin, park, skin, dt):
-        one = lambda c, nb, p, k: run_chunk(c, nb, origin, park, skin, p, dt, k, n_steps, opts,  # noqa: E731
-                                            contact_size)
-        return jax.vmap(one, axis_name=BATCH_AXIS)(c, nb, p, k)
+        def one(args, opts=opts):
+            return run_chunk(*args[:2], origin, park, skin, args[2], dt, args[3], n_steps, opts, contact_size)
+
+        members = (c, nb, p, k)
+        if width == 1:
+            return jax.lax.map(one, members)
+        grouped = jax.tree.map(lambda x: x.reshape((-1, width) + x.shape[1:]), members)
+        vector = partial(one, opts=dataclasses.replace(opts, batch_axis=BATCH_AXIS))
+        out = jax.lax.map(lambda g: jax.vmap(vector, axis_name=BATCH_AXIS)(g), grouped)
+        return jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), out)
 
     split, shared = jax.sharding.PartitionSpec(DEVICE_AXIS), jax.sharding.PartitionSpec()
     return jax.shard_map(on_device, mesh=device_mesh(), in_specs=(split,) * 4 + (shared,) * 4, out_specs=split,
@@ -130,14 +146,15 @@ def check_compatible(cfgs: list) -> None:
 class Batch(Run):
     """A batch of colony runs on the host (module docstring).
 
-    ``Batch(cfgs, names)``; ``founders()`` or ``restore(checkpoints)`` give the members'
+    ``Batch(cfgs, names, vector_width)`` (members vmapped together per device; default
+    `default_vector_width`); ``founders()`` or ``restore(checkpoints)`` give the members'
     carries (a list), ``advance(carries, k, active)`` the carries k steps later.  The
     settings shared by all (dt, frames, scheme, buffer sizes, grid) are the `Run`
     attributes of ``self``; ``members[k]`` is member k's own `Run` (its config, key,
     params), used to replay and report a failure.
     """
 
-    def __init__(self, cfgs: list, names: list | None = None):
+    def __init__(self, cfgs: list, names: list | None = None, vector_width: int | None = None):
         check_compatible(cfgs)
         dtype = run_dtype(cfgs[0].run.dtype)
         super().__init__(cfgs[0], dtype=dtype)
@@ -145,7 +162,12 @@ class Batch(Run):
         self.names = list(names) if names is not None else [f"member {k}" for k in range(len(cfgs))]
         self.cutoff = max(m.cutoff for m in self.members)
         n_dev = len(jax.devices())
-        self.width = n_dev * int(math.ceil(len(cfgs) / n_dev))  # members + idle padding
+        per_device = int(math.ceil(len(cfgs) / n_dev))
+        vw = default_vector_width(per_device) if vector_width is None else min(int(vector_width), per_device)
+        if vw < 1:
+            raise ConfigError(f"vector width {vector_width}: must be at least 1 (members vmapped together)")
+        self.vector_width = vw
+        self.width = n_dev * vw * int(math.ceil(per_device / vw))  # members + idle padding
         padding = [self.members[0]] * (self.width - len(cfgs))
         self.params = stack([m.params for m in self.members + padding])
         self.keys = stack([m.key for m in self.members + padding])
@@ -239,7 +261,7 @@ class Batch(Run):
             split, shared = _on_mesh(split, True), _on_mesh(shared, False)
         c, nb, p, k = split
         origin, park, skin, dt = shared
-        out = run_chunk_batch(c, nb, origin, park, skin, p, dt, k, n_steps, self.opts, size)
+        out = run_chunk_batch(c, nb, origin, park, skin, p, dt, k, n_steps, self.opts, size, self.vector_width)
         if many:
             from jax.experimental import multihost_utils
 

@@ -187,7 +187,8 @@ class _Files:
                 self.writers[j] = None
 
 
-def simulate_batch(members: list, out=None, *, progress=True, stop_after_frames=None) -> BatchResult:
+def simulate_batch(members: list, out=None, *, progress=True, stop_after_frames=None,
+                   vector_width: int | None = None) -> BatchResult:
     """Run the members of a sweep (`sweep_members`) as one batch.
 
     Args:
@@ -197,6 +198,8 @@ def simulate_batch(members: list, out=None, *, progress=True, stop_after_frames=
         If it holds this sweep's manifest, the sweep resumes from the members' checkpoints.
       progress: a tqdm bar (simulated time, members done/failed, cells alive).
       stop_after_frames: stop after this many chunks (tests, interruption).
+      vector_width: members vmapped together on a device (`batch.default_vector_width`:
+        1 on a CPU, all on an accelerator); the results agree to round-off.
     Returns:
       `BatchResult`.  A member that fails (NaN, step too large) is reported in
       ``failures`` (its file holds every frame before); the others run to the end.
@@ -204,7 +207,7 @@ def simulate_batch(members: list, out=None, *, progress=True, stop_after_frames=
     wall0 = time.perf_counter()
     members = [m if isinstance(m, Member) else Member(f"member {k}", {}, m.run.seed, [], m)
                for k, m in enumerate(members)]
-    batch = Batch([m.cfg for m in members], [m.name for m in members])
+    batch = Batch([m.cfg for m in members], [m.name for m in members], vector_width)
     files = _Files(out, members, batch)
     if files.resumable():
         carries, frames = files.restore()

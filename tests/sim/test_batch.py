@@ -48,7 +48,7 @@ def by_id(cells):
 @pytest.fixture(scope="module")
 def batch_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("sweep")
-    res = simulate_batch(members(), out, progress=False)
+    res = simulate_batch(members(), out, progress=False, vector_width=3)  # the 3 members vmapped together
     singles = [simulate(m.cfg, progress=False) for m in members()]
     return out, res, singles
 
@@ -96,9 +96,9 @@ def test_interrupted_sweep_resumes_to_the_same_frames(batch_run, tmp_path):
     """Stopped after 5 chunks, then run again on the same directory: the members end with
     the frames of the uninterrupted sweep, bit for bit."""
     out, res, _ = batch_run
-    simulate_batch(members(), tmp_path, progress=False, stop_after_frames=5)
+    simulate_batch(members(), tmp_path, progress=False, stop_after_frames=5, vector_width=3)
     assert RunFile(tmp_path / "m0.h5").n_frames == 6
-    again = simulate_batch(members(), tmp_path, progress=False)
+    again = simulate_batch(members(), tmp_path, progress=False, vector_width=3)
     for k in range(3):
         a, b = RunFile(again.paths[k]), RunFile(res.paths[k])
         assert a.n_frames == b.n_frames
@@ -132,7 +132,8 @@ def test_a_failing_member_is_reported_and_the_others_finish(batch_run):
 
 def test_four_host_devices_give_the_one_device_results(batch_run, tmp_path):
     """The same batch on 4 (forced) host CPU devices, in a subprocess: the members sharded
-    one per device (3 members + 1 idle) give the cells of the one-device batch."""
+    one per device (3 members + 1 idle), each alone (``lax.map``, not vmapped), give the
+    cells of the one-device batch (vmapped)."""
     script = textwrap.dedent(f"""
         import sys, numpy as np, jax
         sys.path.insert(0, {os.path.dirname(__file__)!r})
