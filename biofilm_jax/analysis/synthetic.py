@@ -16,7 +16,7 @@ import numpy as np
 from ..io import RunWriter
 from ..params import seed_defaults
 
-__all__ = ["SEED_R", "cells", "write_run", "ring", "expanding_frames", "planted_event_frames",
+__all__ = ["SEED_R", "cells", "write_run", "ring", "expanding_frames", "planted_event_frames", "lineage_frames",
            "two_cells"]
 
 #: the seed's cell radius (μm), the R of every builder here unless given
@@ -111,3 +111,20 @@ def two_cells(shift=0.0, R=SEED_R) -> dict:
     both 0.1 μm into the surface, ℓ = 2 μm."""
     return cells([[shift, 0.0, R - 0.1], [4.0 + shift, 0.0, R - 0.1 + 1.0]],
                  [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], [2.0, 2.0])
+
+
+def lineage_frames() -> list:
+    """Three frames of 4 horizontal, 32 (20 vertical) and 52 (40 vertical) cells, with
+    ids, parents (each frame's cells children of the previous frame's) and birth times
+    (s) — for the viewer and the export."""
+    f0 = cells(*ring((0, 0), 2.0, 4, vertical=False))
+    rv, nv, lv = ring((0, 0), 3.0, 20)
+    rh, nh, lh = ring((0, 0), 6.0, 12, vertical=False)
+    f1 = cells(np.vstack([rv, rh]), np.vstack([nv, nh]), np.r_[lv, lh], ids=np.arange(10, 42))
+    f1["parent"] = np.arange(32) % 4
+    f1["t_birth"] = np.linspace(100.0, 500.0, 32)
+    f2 = expanding_frames(1.0, [0.0])[0]
+    f2["id"] = np.arange(100, 152)
+    f2["parent"] = 10 + np.arange(52) % 32
+    f2["t_birth"] = np.full(52, 900.0)
+    return [f0, f1, f2]

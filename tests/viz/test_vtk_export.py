@@ -21,24 +21,9 @@ from biofilm_jax.viz import vtk_export  # noqa: E402
 R = S.SEED_R
 
 
-def _frames():
-    """Three frames of 4, 32 and 52 cells, with parents and birth times."""
-    f0 = S.cells(*S.ring((0, 0), 2.0, 4, vertical=False))
-    rv, nv, lv = S.ring((0, 0), 3.0, 20)
-    rh, nh, lh = S.ring((0, 0), 6.0, 12, vertical=False)
-    f1 = S.cells(np.vstack([rv, rh]), np.vstack([nv, nh]), np.r_[lv, lh], ids=np.arange(10, 42))
-    f1["parent"] = np.arange(32) % 4
-    f1["t_birth"] = np.linspace(100.0, 500.0, 32)
-    f2 = S.expanding_frames(1.0, [0.0])[0]
-    f2["id"] = np.arange(100, 152)
-    f2["parent"] = 10 + np.arange(52) % 32
-    f2["t_birth"] = np.full(52, 900.0)
-    return [f0, f1, f2]
-
-
 @pytest.fixture
 def run(tmp_path):
-    return S.write_run(tmp_path / "run.h5", _frames(), times=[0.0, 612.5, 1234.25])
+    return S.write_run(tmp_path / "run.h5", S.lineage_frames(), times=[0.0, 612.5, 1234.25])
 
 
 def _read(path):
