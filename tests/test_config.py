@@ -230,7 +230,7 @@ def test_seed_code_config_in_code_units():
     assert (d["alpha_mean"], d["alpha_sd"], d["eta1"], d["eta0"]) == (1.0, 0.2, 0.1, 0.001)
     assert d["delta0"] == pytest.approx((0.1 / 4) ** (2 / 3), rel=1e-14)
     assert (cfg.run.t_end, cfg.run.frame_interval, cfg.run.division_angle_sd) == (7.5, 0.1, 0.0)
-    assert cfg.run.torque_noise == 5e-9 and cfg.run.scheme == "adaptive"
+    assert cfg.run.torque_noise == 5e-9 and (cfg.run.scheme, cfg.run.dt) == ("semi_implicit", 2.5e-4)
     assert cfg.init.founder_length == 2.0
     back = config_from_dict(json.loads(json.dumps(config_to_dict(cfg))))
     assert back.units == "code" and back.params.to_dict() == d and back.init == cfg.init

@@ -79,7 +79,8 @@ def track_table(frames, params, *, forces: bool = True, progress: bool = False) 
 
 
 def check_frame_interval(times, max_interval: float = MAX_EVENT_FRAME_INTERVAL, *, warn=True,
-                         rerun_key: str = "run.frame_interval_min", rerun_scale: float = 60.0):
+                         rerun_key: str = "run.frame_interval_min", rerun_scale: float = 60.0,
+                         unit: str = "s"):
     """Warn (`FrameIntervalWarning`) when frames are too far apart for reorientation
     events.
 
@@ -94,7 +95,7 @@ def check_frame_interval(times, max_interval: float = MAX_EVENT_FRAME_INTERVAL, 
     comes out 50 % longer; at 5 min, 29 % and 3×.
 
     ``rerun_key``, ``rerun_scale``: the config key the message suggests and its unit in
-    the times' units (code units: "run.frame_interval", 1).
+    the times' units, ``unit`` the times' unit (code units: "run.frame_interval", 1, "t.u.").
 
     Returns:
       the warning message, or None if the largest interval is fine.
@@ -105,7 +106,7 @@ def check_frame_interval(times, max_interval: float = MAX_EVENT_FRAME_INTERVAL, 
     worst = float(dt.max())
     if worst <= max_interval * (1 + 1e-9):
         return None
-    msg = (f"frame interval {worst:g} s is coarser than {max_interval:g} s: reorientation "
+    msg = (f"frame interval {worst:g} {unit} is coarser than {max_interval:.3g} {unit}: reorientation "
            f"times t_r, pressures p_r and the avalanche analysis are resolved only to one "
            f"frame; rerun with e.g. --set {rerun_key}={max_interval / rerun_scale:g}")
     if warn:

@@ -242,7 +242,7 @@ def analyze_run(path, *, forces: bool = True, fit_window=None, dr: float = 2.0,
     code = isinstance(rf.config, dict) and rf.config.get("units") == "code"
     ts = float(params.t_double) / SEED_T_DOUBLE if code else 1.0
     msg = (check_frame_interval(t, MAX_EVENT_FRAME_INTERVAL * ts, warn=warn,
-                                **(dict(rerun_key="run.frame_interval", rerun_scale=1.0) if code else {}))
+                                **(dict(rerun_key="run.frame_interval", rerun_scale=1.0, unit="t.u.") if code else {}))
            if forces else None)
     events = reorientation_events(table)
     aval = None
