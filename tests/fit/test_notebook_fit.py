@@ -1,6 +1,6 @@
 """The Σ0-fit notebook executes (so it cannot rot): notebooks/fit_sigma0.ipynb.
 
-Runs it with nbclient at its "small" size (a 4-founder colony, dt = 5 s, 3 seeds, two
+Runs it with nbclient at its "small" size (a 4-founder colony, dt = 5 s, 2 seeds, two
 iterations per fit: a demonstration of every step, not a converged fit — the
 full-size numbers are in docs/fit.md) in the notebooks directory.  Needs nbclient,
 nbformat and ipykernel (the test extra); skipped without them.
