@@ -6,7 +6,7 @@ import json
 import os
 import sys
 
-from ..errors import SimulationError
+from ..errors import ConfigError, SimulationError
 from ._common import compilation_cache
 
 # (key, unit, description) for the human-readable parameter table
@@ -102,8 +102,13 @@ def _cmd_resume(args) -> int:
     from ..io import RunFile
     from ..sim.run import resume
 
-    RunFile(args.run)  # a missing or unreadable file: one line (errors.RunFileError) before any JAX work
-    t_end = None if args.t_end_h is None else args.t_end_h * 3600.0
+    rf = RunFile(args.run)  # a missing or unreadable file: one line (errors.RunFileError) before any JAX work
+    code = isinstance(rf.config, dict) and rf.config.get("units") == "code"
+    if args.t_end is not None and not code:
+        raise ConfigError(f"--t-end is for code-units runs; {args.run} is in SI units: use --t-end-h")
+    if args.t_end_h is not None and code:
+        raise ConfigError(f"--t-end-h: {args.run} is in code units: use --t-end (its own time unit)")
+    t_end = args.t_end if code else (None if args.t_end_h is None else args.t_end_h * 3600.0)
     return _session(lambda: resume(args.run, progress=not args.quiet, t_end=t_end), args.run,
                     lambda res: f"resumed {args.run}", lambda: RunFile(args.run).config.get("units", "si"))
 
@@ -126,6 +131,7 @@ def register(sub) -> None:
     p = sub.add_parser("resume", help="continue an interrupted run from its last checkpoint")
     p.add_argument("run", help="the run file")
     p.add_argument("--t-end-h", type=float, help="new end time (h); default: the config's")
+    p.add_argument("--t-end", type=float, help="new end time of a code-units run, in its own time unit")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_resume)
 

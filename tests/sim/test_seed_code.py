@@ -88,9 +88,15 @@ def test_code_units_end_to_end(tmp_path, capsys):
     assert main(["analyze", str(out), "--no-forces"]) == 0
     text = capsys.readouterr().out
     assert "(0 – 0.30 t.u., every 0.1 t.u.)" in text and "l.u." in text and " h" not in text.split("\n")[1]
+    # resume in the run's own time unit; hours are refused with one line
+    assert main(["resume", str(out), "--quiet", "--t-end-h", "1"]) == 2
+    assert "use --t-end" in capsys.readouterr().err
+    assert main(["resume", str(out), "--quiet", "--t-end", "0.4"]) == 0
+    assert "simulated time          0.400 t.u." in capsys.readouterr().out
+    assert RunFile(out).n_frames == 5
     png = tmp_path / "f.png"
     assert main(["render", str(out), "--out", str(png), "--views", "top"]) == 0
-    assert "t = 0.30 t.u." in capsys.readouterr().out and png.stat().st_size > 0
+    assert "t = 0.40 t.u." in capsys.readouterr().out and png.stat().st_size > 0
 
 
 def test_code_units_chunking_does_not_change_the_noise(tmp_path):
