@@ -44,11 +44,12 @@ def _cmd_params(args) -> int:
     code = cfg.units == "code"
     print(f"parameters from {cfg.source} (mode: {cfg.mode}); units "
           + ("code (dimensionless, as written)" if code else "μm, pN, s"))
+    w = 13 if any(k in d for k, _, _ in _OPTIONAL_ROWS) else 11
     for key, unit, text in _PARAM_ROWS + _OPTIONAL_ROWS:
         if key in d:
-            print(f"  {key:<13} {d[key]:>14.6g}  {'' if code else unit:<6} {text}")
+            print(f"  {key:<{w}} {d[key]:>14.6g}  {'' if code else unit:<6} {text}")
     if not code:
-        print(f"  {'t_double':<13} {d['t_double'] / 60:>14.6g}  {'min':<6} (same, in minutes)")
+        print(f"  {'t_double':<{w}} {d['t_double'] / 60:>14.6g}  {'min':<6} (same, in minutes)")
     return 0
 
 
