@@ -15,7 +15,7 @@ Prints, for the default config (float64, all pairs, `fit.gradients.Ensemble`):
    seeds 0..K−1 from starts 0.5× and 2× Σ0_true (table: start, fitted Σ0, Σ0_true,
    iterations, wall time).
 
-Usage: .venv/bin/python benchmarks/gradient_check.py [--seeds 8] [--factors 0.7,1,1.4]
+Usage: .venv/bin/python benchmarks/gradient_check.py [--seeds 8] [--factors 1,1.4,2] [--no-chaos]
        [--steps 0.1,0.2] [--sigma 0.1] [--pathwise-seeds 4] [--json out.json]
        .venv/bin/python benchmarks/gradient_check.py --fit [--seeds 8] [--true-factor 1.4]
 """
@@ -111,13 +111,14 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", default="configs/default.toml")
     ap.add_argument("--seeds", type=int, default=8)
-    ap.add_argument("--factors", default="0.7,1,1.4")
+    ap.add_argument("--factors", default="1,1.4,2")
     ap.add_argument("--steps", default="0.1,0.2")
     ap.add_argument("--sigma", type=float, default=0.1)
     ap.add_argument("--horizon-h", type=float, default=4.0)
     ap.add_argument("--pathwise-seeds", type=int, default=4)
     ap.add_argument("--json")
     ap.add_argument("--fit", action="store_true")
+    ap.add_argument("--no-chaos", action="store_true", help="skip parts 1, 2 and 4 (the gradient table only)")
     ap.add_argument("--true-factor", type=float, default=1.4)
     a = ap.parse_args(argv)
     cfg = load_config(a.config, ["run.dtype=float64"])
@@ -128,14 +129,21 @@ def main(argv=None):
             with open(a.json, "w") as fh:
                 json.dump(out, fh, indent=1)
         return
-    print("1. single-cell threshold vs Sigma0 (corrected S36, S40, S13), per unit ln Sigma0:")
-    signs = threshold_signs(cfg.params)
-    print(f"2. per-seed pathwise tangent df/dlnS0 vs central FD (h = 0.02), seeds 0..{a.pathwise_seeds - 1}:")
-    chaos, t_fwd, t_jvp, _ = chaos_table(cfg, range(a.pathwise_seeds), [2.5, 3.0, 3.5, 4.0])
+    signs = chaos = None
+    if not a.no_chaos:
+        print("1. single-cell threshold vs Sigma0 (corrected S36, S40, S13), per unit ln Sigma0:")
+        signs = threshold_signs(cfg.params)
+        print(f"2. per-seed pathwise tangent df/dlnS0 vs central FD (h = 0.02), seeds 0..{a.pathwise_seeds - 1}:")
+        chaos, t_fwd, t_jvp, _ = chaos_table(cfg, range(a.pathwise_seeds), [2.5, 3.0, 3.5, 4.0])
     print(f"3. ensemble-mean onset J and its slope, seeds 0..{a.seeds - 1}:")
     factors = [float(x) for x in a.factors.split(",")]
     steps = [float(x) for x in a.steps.split(",")]
     grads, t_es = gradient_table(cfg, range(a.seeds), factors, steps, a.sigma, a.horizon_h)
+    if a.no_chaos:
+        if a.json:
+            with open(a.json, "w") as fh:
+                json.dump(dict(gradients=grads, smoothed_s=t_es), fh, indent=1)
+        return
     per_run_fwd = t_fwd / a.pathwise_seeds
     print(f"4. cost (4 h runs, this machine): forward {per_run_fwd:.1f} s per member, jvp {t_jvp / a.pathwise_seeds:.1f} s "
           f"per member ({t_jvp / t_fwd:.2f}x), smoothed gradient (value included) {t_es:.1f} s for {a.seeds} members "
