@@ -10,9 +10,11 @@ p_t (S35, pN/μm) and the peeling threshold τ_t (S38–S42, pN·μm) of a newbo
 of a dividing cell (ℓ = ℓ_div = 2ℓ0 + 2R).
 
 ``fig2``: Supplementary Fig. 2 — full 3D (configs/full3d.toml, η0 = 20 Pa·s) at
-η0/η1 = 1e-5, 1e-4, 1e-3, 1e-2 and the quasi-3D model (configs/default.toml), both to
-250 min: P(|n_z|) of the surface-adhered cells of the last frame (mean ± seed s.d.) and a
-rendered colony (seed 0) per case.  Prints the tables it plots.
+η0/η1 = 1e-5, 1e-4, 1e-3, 1e-2 and the quasi-3D model (configs/default.toml, η1 = 2e5 Pa·s)
+at η0/η1 = 1e-4 (the full-3D default's ratio) and 1e-2 (the quasi-3D default), all to
+250 min: P(|n_z|) of the surface-adhered cells of the last frame (mean ± seed s.d.), the
+vertical fraction and the width of the vertical peak, and a rendered colony (seed 0) per
+case.  Prints the table it plots.
 """
 
 from __future__ import annotations
@@ -95,13 +97,27 @@ def l0_figure(args):
     fig.savefig(args.out or "docs/sweep_l0.png", dpi=110)
 
 
-def _pnz(paths):
-    dens = []
+def _surface_nz(path):
+    f = RunFile(path).frame(-1)
+    return np.abs(f["n"][:, 2])[surface_cells(f["r"], f["n"], f["l"], 0.8)]
+
+
+def _case_stats(paths):
+    """P(|n_z|) of each member's surface cells (20 bins), their vertical fraction and the
+    width of the vertical peak: the mean of 1 − |n_z| over vertical cells (|n_z| > 0.5)."""
+    dens, frac, width = [], [], []
     for p in paths:
-        f = RunFile(p).frame(-1)
-        d, _, edges = pnz_histogram(f["n"], surface_cells(f["r"], f["n"], f["l"], 0.8), bins=10)
+        nz = _surface_nz(p)
+        d, _, edges = pnz_histogram(np.c_[np.zeros((len(nz), 2)), nz], bins=20)
         dens.append(d)
-    return np.asarray(dens), edges
+        frac.append(float(np.mean(nz > 0.5)) if len(nz) else np.nan)
+        width.append(float(np.mean(1 - nz[nz > 0.5])) if np.any(nz > 0.5) else np.nan)
+    return np.asarray(dens), edges, np.asarray(frac), np.asarray(width)
+
+
+def _ms(x):
+    x = np.asarray(x, float)[np.isfinite(x)]
+    return "—" if not len(x) else f"{x.mean():.3f} ± {x.std(ddof=1) if len(x) > 1 else float('nan'):.3f}"
 
 
 def fig2_figure(args):
@@ -109,28 +125,39 @@ def fig2_figure(args):
 
     full = run_sweep("configs/full3d.toml", {"params.eta1_Pa_s": [20.0 / r for r in ETA_RATIOS]}, args.seeds,
                      os.path.join(args.dir, "fig2_full3d"))
-    quasi = run_sweep("configs/default.toml", {}, args.seeds, os.path.join(args.dir, "fig2_quasi3d"),
-                      ["run.t_end_min=250"])
-    cases = [(f"full 3D, η0/η1 = {r:g}", full.paths[i * args.seeds:(i + 1) * args.seeds], full.failures)
-             for i, r in enumerate(ETA_RATIOS)] + [("quasi-3D (η0 = 1e-2 η1)", quasi.paths, quasi.failures)]
+    end = f"run.t_end_h={250 / 60!r}"
+    # quasi-3D at the full-3D ratio needs the full-3D step: at dt = 2 s cells that are about
+    # to detach move more than 2R in one step (η0 = 20 Pa·s) and the members stop
+    slow = run_sweep("configs/default.toml", {"params.eta0_over_eta1": [1e-4]}, args.seeds,
+                     os.path.join(args.dir, "fig2_quasi3d_1e-4"), [end, "run.dt_s=0.2"])
+    quasi = run_sweep("configs/default.toml", {"params.eta0_over_eta1": [1e-2]}, args.seeds,
+                      os.path.join(args.dir, "fig2_quasi3d_1e-2"), [end])
+    k = args.seeds
+    cases = [(f"full 3D, η0/η1 = {r:g}", full.paths[i * k:(i + 1) * k], full.failures)
+             for i, r in enumerate(ETA_RATIOS)]
+    cases += [("quasi-3D, η0/η1 = 1e-4", slow.paths, slow.failures), ("quasi-3D, η0/η1 = 0.01", quasi.paths,
+                                                                        quasi.failures)]
     plt = pyplot()
-    fig, ax = plt.subplots(2, len(cases), figsize=(3.4 * len(cases), 6.4))
-    print(f"{'case':<28} P(|n_z|) of surface cells at 250 min, 10 bins on [0, 1] (mean over seeds)")
+    fig, ax = plt.subplots(2, len(cases), figsize=(3.3 * len(cases), 6.6))
+    print(f"{'case (250 min)':<26} {'seeds':>5} {'surface cells':>14} {'vertical fraction':>18} "
+          f"{'peak width <1-|n_z|>':>21}")
     for j, (label, paths, failures) in enumerate(cases):
         ok = [p for p in paths if os.path.basename(p)[:-3] not in failures and RunFile(p).times[-1] >= 250 * 60 - 1]
         if not ok:
             ax[0, j].set_title(f"{label}\n(no member reached 250 min)", fontsize=8)
             continue
-        d, edges = _pnz(ok)
+        d, edges, frac, width = _case_stats(ok)
         mid = 0.5 * (edges[1:] + edges[:-1])
-        ax[0, j].bar(mid, d.mean(0), width=0.09, yerr=d.std(0, ddof=1) if len(d) > 1 else None, color="C3",
-                     alpha=0.7, capsize=2)
-        ax[0, j].set_title(f"{label}\n{len(ok)} seeds", fontsize=8)
+        ax[0, j].bar(mid, d.mean(0), width=0.045, yerr=d.std(0, ddof=1) if len(d) > 1 else None, color="C3",
+                     alpha=0.75, capsize=1.5, error_kw={"lw": 0.8})
+        ax[0, j].set_title(f"{label}\n{len(ok)} seeds; vertical {_ms(frac)}", fontsize=8)
         ax[0, j].set_xlabel("|n_z|")
-        ax[0, j].set_ylim(0, 6)
-        print(f"{label:<28} " + " ".join(f"{x:5.2f}" for x in d.mean(0)))
-        render_frame(RunFile(ok[0]).frame(-1), 0.8, None, ax=ax[1, j], title=f"seed 0, {label.split(',')[0]}")
-    ax[0, 0].set_ylabel("P(|n_z|), surface cells")
+        ax[0, j].set_ylim(0, 20)
+        n_surf = np.mean([len(_surface_nz(p)) for p in ok])
+        print(f"{label:<26} {len(ok):>5} {n_surf:>14.0f} {_ms(frac):>18} {_ms(width):>21}")
+        render_frame(RunFile(ok[0]).frame(-1), 0.8, None, ax=ax[1, j], title=f"seed 0, {label}")
+        ax[1, j].title.set_fontsize(7)
+    ax[0, 0].set_ylabel("P(|n_z|), surface-adhered cells")
     fig.tight_layout()
     fig.savefig(args.out or "docs/sweep_fig2.png", dpi=110)
 

@@ -154,6 +154,11 @@ class Batch(Run):
     params), used to replay and report a failure.
     """
 
+    #: ×2, not ×4: the shared capacity follows the largest member, and every member pays
+    #: for its empty slots (4 members × 6 h: 0.82 → see docs/sweeps.md); the extra
+    #: compiles are shared by all members.
+    small_growth = 2
+
     def __init__(self, cfgs: list, names: list | None = None, vector_width: int | None = None):
         check_compatible(cfgs)
         dtype = run_dtype(cfgs[0].run.dtype)
@@ -229,10 +234,10 @@ class Batch(Run):
         self._allocate(lambda occupancy: self.grid.allocate_batch(r, alive, self.cell_capacity, occupancy),
                        cells[0].capacity)
 
-    def outgrown(self, carries: list) -> bool:
-        """True when a live member's colony nears the edge of the grid's region."""
-        return any(self.grid.outgrown(checkpoint.cells_dict(c.cells)["r"][:, :2])
-                   for k, c in enumerate(carries) if k not in self.failed)
+    def outgrown(self, xy: dict) -> bool:
+        """True when a live member's colony nears the edge of the grid's region; ``xy``:
+        member → its live cells' (M, 2) in-plane centres (μm)."""
+        return any(self.grid.outgrown(v) for k, v in xy.items() if k not in self.failed)
 
     # --- chunks --------------------------------------------------------------------
     def _padded(self, carries: list, active=None) -> list:

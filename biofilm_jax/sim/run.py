@@ -102,10 +102,10 @@ def summarize_cells(cells: dict, R: float) -> dict:
             "vertical_fraction": float(vertical.sum() / ns) if ns else 0.0}
 
 
-def _grown_capacity(capacity: int, n_alive: int) -> int:
-    """The next cell capacity: ×4 while small (each new capacity costs a compile), ×2 from
-    1,024 slots, and at least twice the live cells."""
-    grow = lambda c: 4 * c if c < 1024 else 2 * c  # noqa: E731
+def _grown_capacity(capacity: int, n_alive: int, small_factor: int = 4) -> int:
+    """The next cell capacity: × small_factor while small (each new capacity costs a
+    compile), ×2 from 1,024 slots, and at least twice the live cells."""
+    grow = lambda c: small_factor * c if c < 1024 else 2 * c  # noqa: E731
     cap = grow(capacity)
     while cap < 2 * n_alive:
         cap = grow(cap)
@@ -120,6 +120,9 @@ class Run:
     ``founders()`` or ``restore(arrays, attrs)`` give the first carry, ``advance(carry,
     k)`` the carry k steps later, with every buffer grown as needed.
     """
+
+    #: Capacity growth factor below 1,024 slots (`_grown_capacity`).
+    small_growth = 4
 
     def __init__(self, cfg, dtype=None, key=None):
         self.cfg = cfg
@@ -247,7 +250,7 @@ class Run:
         E = starts[0].events.div_t.shape[0]
         if status & Status.CELL_SLOTS:
             n_alive = max(int(np.sum(np.asarray(s.cells.alive))) for s in starts)
-            cap = _grown_capacity(starts[0].cells.capacity, n_alive)
+            cap = _grown_capacity(starts[0].cells.capacity, n_alive, self.small_growth)
             starts = [dataclasses.replace(s, cells=s.cells.with_capacity(cap), events=empty_events(max(E, cap), self.dtype))
                       for s in starts]
             self.regrid(self._carries(starts))

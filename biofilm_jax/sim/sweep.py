@@ -215,6 +215,8 @@ def simulate_batch(members: list, out=None, *, progress=True, stop_after_frames=
         carries, frames = batch.founders(), [0] * batch.size
         files.start(carries)
     bar = _Bar(batch, progress and files.writing or (progress and not out), min(frames))
+    xy = {k: checkpoint.cells_dict(c.cells)["r"][:, :2] for k, c in enumerate(carries)}
+    states = None
     try:
         chunks = 0
         while stop_after_frames is None or chunks < stop_after_frames:
@@ -229,12 +231,15 @@ def simulate_batch(members: list, out=None, *, progress=True, stop_after_frames=
                     files.close(k)
                     continue
                 frames[k] += 1
-                files.write(k, carries[k], checkpoint.cells_dict(carries[k].cells), frames[k] == batch.n_frames,
-                            frames[k])
-            if batch.outgrown(carries):
+                cells = checkpoint.cells_dict(carries[k].cells)
+                files.write(k, carries[k], cells, frames[k] == batch.n_frames, frames[k])
+                xy[k] = cells["r"][:, :2]
+            if batch.outgrown(xy):
                 batch.regrid(carries)
-            files.manifest(_states(batch, frames))
-            bar.show(carries, frames)
+            if _states(batch, frames) != states:  # (the frames themselves are in the files)
+                states = _states(batch, frames)
+                files.manifest(states)
+            bar.show(frames, sum(len(v) for k, v in xy.items() if k not in batch.failed))
             chunks += 1
     finally:
         bar.close()
@@ -244,7 +249,7 @@ def simulate_batch(members: list, out=None, *, progress=True, stop_after_frames=
 
 def _states(batch: Batch, frames: list) -> list:
     return [f"failed: {batch.failed[k].error}" if k in batch.failed else
-            "done" if frames[k] >= batch.n_frames else f"frame {frames[k]}" for k in range(batch.size)]
+            "done" if frames[k] >= batch.n_frames else "running" for k in range(batch.size)]
 
 
 def _batch_result(members, batch, carries, files, wall0) -> BatchResult:
@@ -276,10 +281,9 @@ class _Bar:
                         bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} h sim [{elapsed}<{remaining}{postfix}]")
         self.bar.update(round(frames0 * batch.frame_dt / 3600, 4))
 
-    def show(self, carries, frames):
+    def show(self, frames, cells: int):
         b = self.batch
         done = sum(f >= b.n_frames for f in frames)
-        cells = sum(int(np.sum(np.asarray(c.cells.alive))) for k, c in enumerate(carries) if k not in b.failed)
         self.bar.set_postfix_str(f"{done}/{b.size} done, {len(b.failed)} failed, {cells} cells")
         t = min([f for k, f in enumerate(frames) if k not in b.failed] or [b.n_frames]) * b.frame_dt / 3600
         self.bar.update(min(self.bar.total, round(t, 4)) - self.bar.n)

@@ -118,7 +118,7 @@ def test_a_failing_member_is_reported_and_the_others_finish(batch_run):
     carries[1] = dataclasses.replace(carries[1], cells=c1.replace(r=c1.r.at[0, 0].set(jnp.nan)))
     for _ in range(b.n_frames):
         carries = b.advance(carries, b.steps_left(carries[0]))
-        if b.outgrown(carries):
+        if b.outgrown({k: np.asarray(c.cells.r)[np.asarray(c.cells.alive), :2] for k, c in enumerate(carries)}):
             b.regrid(carries)
     assert list(b.failed) == [1]
     err = b.failed[1].error
