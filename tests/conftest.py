@@ -5,9 +5,17 @@ arrays and parameters explicitly (and assert the dtype is kept), so they
 exercise honest single-precision arithmetic.
 """
 
+import os
+import tempfile
+
 import jax
 import numpy as np
 import pytest
+
+# The CLI commands the tests run turn on the persistent compilation cache
+# (cli._common.compilation_cache); give the test session a fresh one of its own, so that
+# tests never read programs written by other processes (other checkouts, other XLA flags).
+os.environ["BIOFILM_JAX_CACHE"] = tempfile.mkdtemp(prefix="biofilm_jax_test_cache_")
 
 jax.config.update("jax_enable_x64", True)
 
