@@ -6,16 +6,16 @@ exercise honest single-precision arithmetic.
 """
 
 import os
-import tempfile
 
 import jax
 import numpy as np
 import pytest
 
-# The CLI commands the tests run turn on the persistent compilation cache
-# (cli._common.compilation_cache); give the test session a fresh one of its own, so that
-# tests never read programs written by other processes (other checkouts, other XLA flags).
-os.environ["BIOFILM_JAX_CACHE"] = tempfile.mkdtemp(prefix="biofilm_jax_test_cache_")
+# The CLI commands the tests run would turn on the persistent compilation cache
+# (cli._common.compilation_cache) for the whole test process; keep it off: with it, a
+# clean CI checkout here segfaulted twice inside jax's cache (reading, then writing a
+# run_chunk executable, several hundred compilations into the session).
+os.environ["BIOFILM_JAX_CACHE"] = ""
 
 jax.config.update("jax_enable_x64", True)
 

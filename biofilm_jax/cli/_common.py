@@ -6,10 +6,13 @@ import os
 
 
 def compilation_cache():
-    """Persist compiled XLA programs between runs (a rerun skips most compile time)."""
+    """Persist compiled XLA programs between runs (a rerun skips most compile time), in
+    ``$BIOFILM_JAX_CACHE`` (default ``~/.cache/biofilm_jax``; set it empty to turn the cache off)."""
     import jax
 
     path = os.environ.get("BIOFILM_JAX_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "biofilm_jax"))
+    if not path:
+        return
     try:
         os.makedirs(path, exist_ok=True)
         jax.config.update("jax_compilation_cache_dir", path)
