@@ -44,3 +44,13 @@ def rtol_for(dtype, loose=False):
 @pytest.fixture
 def rng():
     return np.random.default_rng(20180702)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_programs():
+    """Drop jax's in-memory compiled programs after each test module: the suite compiles
+    several hundred programs in one process (RSS reached 6 GB), and a clean CI checkout
+    here segfaulted inside XLA compiling the next one (tests/sim/test_verticalization.py,
+    which passes alone)."""
+    yield
+    jax.clear_caches()
