@@ -32,6 +32,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import sys
 import tomllib
 from typing import Any, Mapping, NamedTuple
 
@@ -308,18 +309,33 @@ _RUN_REQUIRED_CODE = ("t_end", "dt", "frame_interval")
 _REAL_KINDS = {"pos": "positive", "nonneg": "nonnegative"}
 
 
-def _table_value(where, key, value, factor, kind):
+#: Upper bounds of [run]/[init] values (in the canonical unit: s, μm), beyond which a run
+#: cannot be held in memory or finish: field → bound (integers: inclusive).
+_TABLE_MAX = {"seed": 2**31 - 1, "capacity": 2**24, "n_cells": 100_000, "max_substeps": 10**7,
+              "checkpoint_every": 10**9, "spacing": 1e4, "founder_length": 1e3, "skin": 1e2}
+#: Steps a run may take (t_end / dt) and a frame may hold (frame_interval / dt).
+MAX_STEPS, MAX_STEPS_PER_FRAME = 10**10, 10**7
+
+
+def _table_value(where, key, value, factor, kind, field=None):
     """One [run]/[init] value: a choice (tuple kind), an integer (TOML int), or a number
-    with its range, times ``factor`` (to s, μm)."""
+    with its range, times ``factor`` (to s, μm); at most `_TABLE_MAX` [field]."""
     if isinstance(kind, tuple):
         return _choice(where, key, value, kind)
+    top = _TABLE_MAX.get(field)
     if kind in ("int", "posint", "nonnegint"):
         if isinstance(value, bool) or not isinstance(value, int):
             raise _bad(where, key, value, "must be an integer")
-        if kind == "posint" and value < 1 or kind == "nonnegint" and value < 0:
-            raise _bad(where, key, value, f"must be >= {1 if kind == 'posint' else 0}")
+        low = {"posint": 1, "nonnegint": 0}.get(kind, -2**31)
+        if value < low or top is not None and value > top:
+            raise _bad(where, key, value, f"must be an integer in [{low}, {top}]" if top is not None
+                       else f"must be >= {low}")
         return value
-    return _number(where, key, value, lower=_REAL_KINDS[kind]) * factor
+    v = _number(where, key, value, lower=_REAL_KINDS[kind]) * factor
+    if not math.isfinite(v) or top is not None and v > top:
+        bound = f"<= {top / factor:g}" if top is not None else f"< {sys.float_info.max / factor:.3g}"
+        raise _bad(where, key, value, f"must be {bound}")
+    return v
 
 
 def _parse_table(table, keys, cls, where, code=False):
@@ -335,7 +351,7 @@ def _parse_table(table, keys, cls, where, code=False):
                 raise ConfigError(f"{where}.{key} = {value!r} has no unit: write one of {', '.join(with_unit)}")
             raise ConfigError(f"{where}.{key}: unknown key; allowed keys: {', '.join(sorted(keys))}")
         field, factor, kind = keys[key]
-        v = _table_value(where, key, value, factor, kind)
+        v = _table_value(where, key, value, factor, kind, field)
         if field in vals:
             raise ConfigError(f"{where}.{key} = {value!r}: {field} is given twice")
         vals[field] = v
@@ -522,12 +538,30 @@ def _parse_params(table: Mapping[str, Any], mode: str, where: str, code: bool = 
     _positive(where, given, "R", R, "μm")
     l0 = vals.get("l0", d["l0"])
     _positive(where, given, "l0", l0, "μm")
-    E0, E_s = _moduli(vals, given, where)
-    Sigma0 = _adhesion(vals, given, where, R, E_s)
-    alpha, alpha_sd = _growth(vals, given, table, where, R, l0)
-    eta0, eta1 = _viscosities(vals, given, table, where, mode, d["eta1"])
-    return Params(R=R, l0=l0, E0=E0, E_surface=E_s, Sigma0=Sigma0, eta0=eta0, eta1=eta1,
-                  alpha_mean=alpha, alpha_sd=alpha_sd, **_optional_constants(vals, given, where))
+    for q, v in (("R", R), ("l0", l0)):
+        if not LENGTH_RANGE[0] <= v <= LENGTH_RANGE[1]:
+            raise ConfigError(f"{where}.{given.get(q, q)} = {table.get(given.get(q), v)!r} is not allowed: "
+                              f"must be in [{LENGTH_RANGE[0]:g}, {LENGTH_RANGE[1]:g}] μm")
+    try:
+        E0, E_s = _moduli(vals, given, where)
+        Sigma0 = _adhesion(vals, given, where, R, E_s)
+        alpha, alpha_sd = _growth(vals, given, table, where, R, l0)
+        eta0, eta1 = _viscosities(vals, given, table, where, mode, d["eta1"])
+        p = Params(R=R, l0=l0, E0=E0, E_surface=E_s, Sigma0=Sigma0, eta0=eta0, eta1=eta1,
+                   alpha_mean=alpha, alpha_sd=alpha_sd, **_optional_constants(vals, given, where))
+        bad = next((k for k, v in p.to_dict().items() if not math.isfinite(v)), None)
+    except (OverflowError, ZeroDivisionError):
+        bad = "a derived parameter"
+    if bad is not None:
+        keys = ", ".join(f"{where}.{k} = {table[k]!r}" for k in table) or "the defaults"
+        raise ConfigError(f"{keys}: not allowed together: {bad} is not a finite number "
+                          "(a value too large or too small)")
+    return p
+
+
+#: Cell radius R and newborn length ℓ0 a config may give (μm; code units: as written):
+#: beyond them the neighbour grid cannot be held in memory or the geometry underflows.
+LENGTH_RANGE = (1e-3, 1e3)
 
 
 def validate_params(p: Params) -> None:
@@ -573,8 +607,21 @@ def parse_config(data: Mapping[str, Any], source: str = "<dict>") -> ModelConfig
     if run.frame_interval < run.dt:
         u = "" if code else " s"
         raise ConfigError(f"run.frame_interval = {run.frame_interval:g}{u} is not allowed: must be >= run.dt = {run.dt:g}{u}")
+    _check_steps(run, code)
     init = _parse_table(data.get("init", {}), _INIT_KEYS_CODE if code else _INIT_KEYS, InitConfig, "init", code)
     return ModelConfig(mode=mode, params=params, run=run, init=init, source=source, units=units)
+
+
+def _check_steps(run: RunConfig, code: bool) -> None:
+    """A run of at most `MAX_STEPS` steps, `MAX_STEPS_PER_FRAME` a frame (else it cannot end)."""
+    u = "" if code else " s"
+    if run.frame_interval / run.dt > MAX_STEPS_PER_FRAME:
+        raise ConfigError(f"run.dt = {run.dt:g}{u} is not allowed with run.frame_interval = "
+                          f"{run.frame_interval:g}{u}: a frame may hold at most {MAX_STEPS_PER_FRAME:g} steps "
+                          f"(dt >= {run.frame_interval / MAX_STEPS_PER_FRAME:g}{u})")
+    if run.t_end / run.dt > MAX_STEPS:
+        raise ConfigError(f"run.dt = {run.dt:g}{u} is not allowed with run.t_end = {run.t_end:g}{u}: a run "
+                          f"may take at most {MAX_STEPS:g} steps (dt >= {run.t_end / MAX_STEPS:g}{u})")
 
 
 def config_to_dict(cfg: ModelConfig) -> dict:

@@ -29,9 +29,12 @@ ValueError) with one line that starts with the path and says what is wrong.
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import json
 import os
 import re
+import shutil
+import tempfile
 import time
 
 import h5py
@@ -39,7 +42,7 @@ import numpy as np
 
 from .errors import RunFileError
 
-__all__ = ["RunWriter", "RunFile", "FORMAT"]
+__all__ = ["RunWriter", "RunFile", "FORMAT", "live_snapshot"]
 
 FORMAT = "biofilm_jax.run/1"
 
@@ -72,9 +75,37 @@ def _open_h5(path: str, mode: str) -> h5py.File:
     if mode in ("r", "a") and not os.path.isfile(path):
         raise RunFileError(f"{path}: no such run file")
     try:
+        if mode == "r" and os.path.realpath(path) in _WRITING:  # our own writer holds the lock
+            return h5py.File(path, mode, locking=False)
         return h5py.File(path, mode)
     except OSError as e:
         raise _open_error(path, e, creating=mode == "w") from None
+
+
+#: Real paths of the run files this process is writing (their lock is ours: a reader in
+#: the same process opens them without locking, as HDF5 itself would let it).
+_WRITING: set = set()
+
+
+def _lock_for_writing(path: str, create: bool) -> int:
+    """A file descriptor of ``path`` holding an exclusive ``flock`` (the lock HDF5 takes),
+    taken *before* HDF5 opens the file: a second writer — or a run started on the file of
+    a run still going — is refused with a `RunFileError` instead of HDF5 truncating the
+    file and only then failing to lock it (which destroyed the first run's file)."""
+    try:
+        fd = os.open(path, os.O_RDWR | (os.O_CREAT if create else 0), 0o644)
+    except OSError as e:
+        raise RunFileError(f"{path}: cannot {'create' if create else 'open'} the run file "
+                           f"({e.strerror or type(e).__name__})") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise RunFileError(f"{path}: locked by another process (a run still writing it, or a reader); "
+                           "refusing to write it too") from None
+    except OSError:  # a file system without flock (some network mounts): as HDF5 would, go on
+        pass
+    return fd
 
 
 def _check_format(f: h5py.File, path: str) -> None:
@@ -96,6 +127,28 @@ def _reading(path: str):
             names = re.findall(r"'([^']+)'", str(e))
             what = f"no {names[-1]!r}" if names else str(e)
             raise RunFileError(f"{path}: not a readable run file ({what})") from None
+
+
+_FRAME_INDEX = ("t", "offset", "count", "n_removed", "n_divisions")
+_NEW_CHECKPOINT = "checkpoint_new"
+
+
+def _complete_rows(cells) -> int:
+    """Rows of /cells that every field holds (a write cut short may leave more in some)."""
+    return min(cells[name].shape[0] for name in _CELL_FIELDS)
+
+
+def _frame_index(f) -> dict:
+    """The frame index of an open run file, cut to its complete frames: as many as every
+    index dataset holds, and only those whose rows are all stored (a writer killed
+    mid-frame leaves a longer /cells or a partial index: those are dropped)."""
+    fr = f["frames"]
+    n = min(fr[name].shape[0] for name in _FRAME_INDEX)
+    index = {name: fr[name][:n] for name in _FRAME_INDEX}
+    end = index["offset"] + index["count"]
+    ok = (end <= _complete_rows(f["cells"])) & (index["offset"] >= 0) & (index["count"] >= 0)
+    n = int(np.argmin(ok)) if not ok.all() else n
+    return {name: a[:n] for name, a in index.items()}
 
 
 def _resizable(group, name, shape_tail, dtype, chunk=4096):
@@ -122,7 +175,17 @@ class RunWriter:
 
     def __init__(self, path, config: dict | None = None, mode: str = "w", float_dtype="float64"):
         self.path = str(path)
-        self.f = _open_h5(self.path, mode)
+        self.f, self._lock = None, None
+        if mode in ("r", "a") and not os.path.isfile(self.path):
+            raise RunFileError(f"{self.path}: no such run file")
+        self._lock = _lock_for_writing(self.path, create=mode == "w")
+        try:
+            self.f = h5py.File(self.path, mode, locking=False)  # the lock is ours (above)
+        except OSError as e:
+            os.close(self._lock)
+            raise _open_error(self.path, e, creating=mode == "w") from None
+        self._real = os.path.realpath(self.path)
+        _WRITING.add(self._real)
         if mode == "w":
             self.f.attrs["format"] = FORMAT
             self.f.attrs["config"] = json.dumps(config or {})
@@ -145,21 +208,26 @@ class RunWriter:
             try:
                 _check_format(self.f, self.path)
             except RunFileError:
-                self.f.close()
+                self.close()
                 raise
 
     # -- appending ---------------------------------------------------------
     def write_frame(self, t, cells: dict, n_removed: int, n_divisions: int):
-        """Append one frame; ``cells`` maps the /cells field names to arrays of live cells."""
+        """Append one frame; ``cells`` maps the /cells field names to arrays of live cells.
+
+        The rows go first and the index last (``t`` the very last), so that a write cut
+        short (a kill, a full disk) leaves at most rows no frame points to."""
         fr, c = self.f["frames"], self.f["cells"]
         count = len(cells["l"])
-        _append(fr["t"], [t])
-        _append(fr["offset"], [c["l"].shape[0]])
-        _append(fr["count"], [count])
-        _append(fr["n_removed"], [n_removed])
-        _append(fr["n_divisions"], [n_divisions])
+        n = min(fr[name].shape[0] for name in _FRAME_INDEX)
+        offset = int(fr["offset"][n - 1] + fr["count"][n - 1]) if n else 0
         for name in _CELL_FIELDS:
+            c[name].resize(offset, axis=0)
             _append(c[name], cells[name])
+        for name, value in (("offset", offset), ("count", count), ("n_removed", n_removed),
+                            ("n_divisions", n_divisions), ("t", t)):
+            fr[name].resize(n, axis=0)
+            _append(fr[name], [value])
 
     def write_events(self, divisions: dict, removals: dict):
         """Append division and removal events (dicts of equal-length arrays)."""
@@ -169,27 +237,41 @@ class RunWriter:
                 _append(g[name], values)
 
     def write_checkpoint(self, arrays: dict, attrs: dict):
-        """Replace the checkpoint with these arrays and scalar attributes."""
-        if "checkpoint" in self.f:
-            del self.f["checkpoint"]
-        g = self.f.create_group("checkpoint")
+        """Replace the checkpoint with these arrays and scalar attributes.
+
+        The new one is written beside the old one (``checkpoint_new``) and only then
+        takes its name, so a write cut short leaves one complete checkpoint
+        (`RunFile.checkpoint` reads ``checkpoint_new`` when ``checkpoint`` is gone)."""
+        if _NEW_CHECKPOINT in self.f:
+            if "checkpoint" not in self.f:  # a swap cut short: the new one is the complete one
+                self.f.move(_NEW_CHECKPOINT, "checkpoint")
+            else:
+                del self.f[_NEW_CHECKPOINT]
+        g = self.f.create_group(_NEW_CHECKPOINT)
         for name, a in arrays.items():
             g.create_dataset(name, data=np.asarray(a))
         for k, v in attrs.items():
             g.attrs[k] = v
+        if "checkpoint" in self.f:
+            del self.f["checkpoint"]
+        self.f.move(_NEW_CHECKPOINT, "checkpoint")
 
     def truncate(self, n_frames: int, t: float):
-        """Drop frames beyond the first n_frames and events after time t (resume)."""
+        """Drop frames beyond the first n_frames, rows no kept frame points to, and events
+        after time t (resume; also what a write cut short left half done)."""
         fr, c = self.f["frames"], self.f["cells"]
-        if fr["t"].shape[0] > n_frames:
-            rows = int(fr["offset"][n_frames])
-            for name in fr:
-                fr[name].resize(n_frames, axis=0)
-            for name in c:
-                c[name].resize(rows, axis=0)
+        n = min([n_frames] + [fr[name].shape[0] for name in _FRAME_INDEX])
+        rows = int(fr["offset"][n - 1] + fr["count"][n - 1]) if n else 0
+        if rows > min(c[name].shape[0] for name in _CELL_FIELDS):
+            raise RunFileError(f"{self.path}: damaged run file (frame {n - 1} points past the stored cells)")
+        for name in _FRAME_INDEX:
+            fr[name].resize(n, axis=0)
+        for name in _CELL_FIELDS:
+            c[name].resize(rows, axis=0)
         for group in ("divisions", "removals"):
             g = self.f["events"][group]
-            keep = int(np.sum(g["t"][:] <= t + 1e-9))
+            length = min(g[name].shape[0] for name in g)
+            keep = int(np.sum(g["t"][:length] <= t + 1e-9))
             for name in g:
                 g[name].resize(keep, axis=0)
 
@@ -197,8 +279,17 @@ class RunWriter:
         self.f.flush()
 
     def close(self):
-        if self.f:
-            self.f.close()
+        """Close the file (a failure to flush it — a full disk — is an OSError) and drop
+        the lock."""
+        try:
+            if self.f:
+                f, self.f = self.f, None
+                f.close()
+        finally:
+            if self._lock is not None:
+                _WRITING.discard(getattr(self, "_real", None))
+                os.close(self._lock)
+                self._lock = None
 
     def __enter__(self):
         return self
@@ -224,12 +315,10 @@ class RunFile:
             except (TypeError, ValueError):
                 raise RunFileError(f"{self.path}: not a readable run file (its config "
                                    "attribute is not JSON)") from None
-            self.times = f["frames/t"][:]
-            self.offsets = f["frames/offset"][:]
-            self.counts = f["frames/count"][:]
-            self.n_removed = f["frames/n_removed"][:]
-            self.n_divisions = f["frames/n_divisions"][:]
-            self.has_checkpoint = "checkpoint" in f
+            index = _frame_index(f)
+            self.times, self.offsets, self.counts = index["t"], index["offset"], index["count"]
+            self.n_removed, self.n_divisions = index["n_removed"], index["n_divisions"]
+            self.has_checkpoint = "checkpoint" in f or _NEW_CHECKPOINT in f
 
     @property
     def n_frames(self) -> int:
@@ -256,13 +345,67 @@ class RunFile:
     def events(self) -> dict:
         """{"divisions": {...}, "removals": {...}} arrays of every event."""
         with _reading(self.path) as f:
-            return {g: {name: f["events"][g][name][:] for name in f["events"][g]}
-                    for g in ("divisions", "removals")}
+            out = {}
+            for g in ("divisions", "removals"):
+                n = min(f["events"][g][name].shape[0] for name in f["events"][g])  # complete rows
+                out[g] = {name: f["events"][g][name][:n] for name in f["events"][g]}
+            return out
 
     def checkpoint(self) -> tuple[dict, dict]:
         """(arrays, attrs) of the last checkpoint."""
         with _reading(self.path) as f:
-            if "checkpoint" not in f:
+            name = "checkpoint" if "checkpoint" in f else _NEW_CHECKPOINT  # a swap cut short
+            if name not in f:
                 raise RunFileError(f"{self.path}: has no checkpoint to resume from")
-            g = f["checkpoint"]
+            g = f[name]
             return {k: g[k][()] for k in g}, dict(g.attrs)
+
+
+def _locked(path: str) -> bool:
+    """True when another process holds the run file's write lock (a run writing it)."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        return False
+    except BlockingIOError:
+        return True
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def live_snapshot(path, tries: int = 20):
+    """``path`` itself, or — while a run is still writing it (its lock is held) — the path
+    of a private copy holding every frame complete when it was taken.
+
+    The copy is taken between two of the writer's flushes: one that does not open as a
+    run file, or whose last frame cannot be read, is taken again (up to ``tries`` times,
+    0.1 s apart).  The copy is removed when the block ends.
+    """
+    path = str(path)
+    if not _locked(path):
+        yield path
+        return
+    tmpdir = tempfile.mkdtemp(prefix="biofilm_jax_live_")
+    try:
+        copy = os.path.join(tmpdir, os.path.basename(path))
+        for attempt in range(tries):
+            shutil.copyfile(path, copy)
+            try:
+                rf = RunFile(copy)
+                if rf.n_frames:
+                    rf.frame(-1)
+                break
+            except (RunFileError, OSError, ValueError):
+                if attempt == tries - 1:
+                    raise RunFileError(f"{path}: a run is writing it and no copy of it taken "
+                                       "between two of its writes could be read; try again") from None
+                time.sleep(0.1)
+        yield copy
+    finally:
+        shutil.rmtree(tmpdir, ignore_errors=True)

@@ -22,15 +22,19 @@ reproduces the uninterrupted one.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import re
+import signal
+import threading
 import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..errors import NonFiniteStateError, Status, StepTooLargeError
+from ..errors import NonFiniteStateError, RunFileError, Status, StepTooLargeError
 from ..physics.growth import alpha_for_ids
 from ..physics.surface import is_vertical, touches_surface
 from . import checkpoint
@@ -348,21 +352,74 @@ def new_writer(out, cfg, carry):
     from ..io import RunWriter
 
     writer = RunWriter(out, config_to_dict(cfg), mode="w", float_dtype=cfg.run.dtype)
-    writer.write_frame(0.0, checkpoint.cells_dict(carry.cells), 0, 0)
-    writer.flush()
+    try:
+        with one_write(writer, 0.0):
+            writer.write_frame(0.0, checkpoint.cells_dict(carry.cells), 0, 0)
+            writer.flush()
+    except BaseException:
+        close_writer(writer, failing=True)
+        raise
     return writer
 
 
+#: Signals held while a frame or checkpoint is written, then delivered (`one_write`).
+HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _why(e: OSError) -> str:
+    """The reason of an OSError of h5py's, in a few words ('No space left on device')."""
+    msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+    m = re.search(r"error message = '([^']*)'", msg)
+    return m.group(1) if m else (e.strerror or msg)
+
+
+def _write_failure(writer, t: float, e: OSError) -> RunFileError:
+    """The one-line error of a failed write (a full disk, a file-size limit, I/O)."""
+    return RunFileError(f"{writer.path}: cannot write the frame at t = {t:g} s ({_why(e)}); "
+                        "the file holds every frame before it")
+
+
+@contextlib.contextmanager
+def one_write(writer, t: float):
+    """One write to the run file that a Ctrl-C or SIGTERM does not cut in half: those
+    signals are held until it ends, then delivered (Ctrl-C: KeyboardInterrupt); a
+    failed write is one `RunFileError` naming the file, the time and why."""
+    held = []
+    main = threading.current_thread() is threading.main_thread()
+    old = {sig: signal.signal(sig, lambda s, _f: held.append(s)) for sig in HELD_SIGNALS} if main else {}
+    try:
+        yield
+    except OSError as e:
+        raise _write_failure(writer, t, e) from None
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+    for sig in dict.fromkeys(held):
+        signal.raise_signal(sig)
+
+
+def close_writer(writer, failing: bool):
+    """Close the run file; a failure to flush it (a full disk) is a `RunFileError`, unless
+    the run is already ``failing`` (then its own error is the one reported)."""
+    try:
+        writer.close()
+    except OSError as e:
+        if not failing:
+            raise RunFileError(f"{writer.path}: cannot close the run file ({_why(e)})") from None
+
+
 def write_chunk(writer, carry, cells, run, with_checkpoint: bool):
-    """The chunk's events and its last frame (and a checkpoint) into the run file, flushed."""
+    """The chunk's events and its last frame (and a checkpoint) into the run file, flushed
+    (as `one_write`: not cut in half by Ctrl-C; a failed write is a `RunFileError`)."""
     div, rem = checkpoint.events_dicts(carry.events)
-    writer.write_events(div, rem)
-    writer.write_frame(float(carry.t), cells, int(carry.n_removed), int(carry.n_divisions))
-    if with_checkpoint:
-        arrays, attrs = checkpoint.checkpoint(carry, run)
-        attrs["frame"] = writer.f["frames/t"].shape[0]
-        writer.write_checkpoint(arrays, attrs)
-    writer.flush()
+    with one_write(writer, float(carry.t)):
+        writer.write_events(div, rem)
+        writer.write_frame(float(carry.t), cells, int(carry.n_removed), int(carry.n_divisions))
+        if with_checkpoint:
+            arrays, attrs = checkpoint.checkpoint(carry, run)
+            attrs["frame"] = writer.f["frames/t"].shape[0]
+            writer.write_checkpoint(arrays, attrs)
+        writer.flush()
 
 
 def _result(out, carry, cells, run, wall0) -> RunResult:
@@ -404,6 +461,7 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
         carry = run.restore(arrays, attrs)
     cells = checkpoint.cells_dict(carry.cells)
     bar = _Progress(cfg, frame0 * run.frame_dt, float(carry.t), progress)
+    failing = True
     try:
         for written, frame in enumerate(range(frame0, run.n_frames), start=1):
             k = run.steps_left(carry)
@@ -419,10 +477,11 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
             bar.show(carry, cells)
             if stop_after_frames is not None and written >= stop_after_frames:
                 break
+        failing = False
     finally:
         bar.close()
         if writer:
-            writer.close()
+            close_writer(writer, failing)
     return _result(out, carry, cells, run, wall0)
 
 
