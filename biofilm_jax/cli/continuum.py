@@ -9,6 +9,9 @@
   [--json]`` — the phase diagram of Supplementary Fig. 11a with measured points, the
   density profiles of Fig. 11b (with the vertical-transport inset), and c* against ρ̃t.
 
+* ``continuum-fit RUN.h5 [...]`` — the continuum parameters measured from agent runs
+  and the model run with them (`biofilm_jax.cli.continuum_fit`).
+
 The config is read by `biofilm_jax.config.load_continuum_config`, the numbers come from
 `biofilm_jax.models.continuum`, the plots from `biofilm_jax.viz.continuum`. JAX (and
 float64) is switched on only inside the handlers, matplotlib only inside the plots, so
@@ -160,3 +163,7 @@ def register(subparsers) -> None:
     q.add_argument("--t-final", type=float, default=25.0, dest="t_final",
                    help="run length of the phase runs (units of 1/α)")
     q.set_defaults(func=cmd_continuum_phase)
+
+    from .continuum_fit import add_parser as _add_fit_parser
+
+    _add_fit_parser(subparsers)  # continuum-fit RUN.h5 ...: parameters from agent runs
