@@ -289,7 +289,7 @@ def closed_thresholds(M: int, l, params) -> dict:
     B, R, E = float(b3(jnp.asarray(l, params.R.dtype), params)), float(params.R), float(params.E_surface)
     E0 = float(params.E0)
     c2 = math.cos(math.pi / (2 * M)) ** 2
-    F_top = 2.5 * E0 * math.sqrt(R) * (2.0 * R) ** 1.5  # δ_cc = 2R: the centre lines touch
+    F_top = 2.5 * E0 * math.sqrt(R) * (1.999 * R) ** 1.5  # δ_cc → 2R: the centre lines touch
 
     def root(f):
         g = lambda F: F - f(2.0 * R - (2.0 * F / (5.0 * E0 * math.sqrt(R))) ** (2.0 / 3.0))  # noqa: E731
