@@ -200,11 +200,10 @@ def test_fitted_continuum_reproduces_the_isobaric_closed_form():
 
 @pytest.fixture(scope="module")
 def default_fit(tmp_path_factory):
-    from biofilm_jax.config import load_config
-    from biofilm_jax.sim.run import run as run_sim
+    from biofilm_jax.cli import main as cli_main
 
     path = tmp_path_factory.mktemp("cfit") / "default.h5"
-    run_sim(load_config("configs/default.toml"), str(path), progress=False)
+    assert cli_main(["run", "configs/default.toml", "--out", str(path), "--quiet"]) == 0
     return CF.fit_parameters(CF.measure_run(path), n_boot=50), path
 
 
