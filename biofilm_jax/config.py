@@ -644,12 +644,14 @@ def config_from_dict(d: dict) -> ModelConfig:
 
 def apply_overrides(data: dict, overrides) -> dict:
     """Apply ``section.key=value`` strings (TOML values) to a raw config dict."""
-    out = {k: dict(v) for k, v in data.items()}
+    out = {k: dict(v) if isinstance(v, Mapping) else v for k, v in data.items()}  # parse_config names a non-table
     for item in overrides or ():
         if "=" not in item or "." not in item.split("=", 1)[0]:
             raise ConfigError(f"--set {item!r}: expected section.key=value, e.g. run.t_end_h=2")
         lhs, rhs = item.split("=", 1)
         sec, key = lhs.strip().split(".", 1)
+        if not isinstance(out.get(sec, {}), Mapping):
+            raise ConfigError(f"--set {item!r}: {sec} = {out[sec]!r} in the config must be a table [{sec}]")
         try:
             value = tomllib.loads(f"v = {rhs.strip()}")["v"]
         except tomllib.TOMLDecodeError:

@@ -127,6 +127,10 @@ def _reading(path: str):
             names = re.findall(r"'([^']+)'", str(e))
             what = f"no {names[-1]!r}" if names else str(e)
             raise RunFileError(f"{path}: not a readable run file ({what})") from None
+        except OSError as e:  # HDF5 found damage reading it (a bad signature, a checksum)
+            msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+            msg = re.sub(r"^(\[Errno \d+\] )?(Can't|Unable to) (synchronously )?", "", msg)
+            raise RunFileError(f"{path}: damaged run file ({msg})") from None
 
 
 _FRAME_INDEX = ("t", "offset", "count", "n_removed", "n_divisions")

@@ -96,14 +96,18 @@ def cmd_analyze(args) -> int:
     import warnings
 
     from ..analysis import analyze_run, open_run
+    from ..io import live_snapshot
 
-    open_run(args.run)  # RunFileError, and ConfigError below: one line by cli.main
     window, t_f = _check_args(args)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")          # reported in the summary instead
-        res = analyze_run(args.run, forces=not args.no_forces, fit_window=window, dr=args.dr,
-                          t_f=t_f, seed=args.seed, progress=False)
-    s = res.summary()
+    # a run still writing the file: its complete frames, from a copy taken between two writes
+    with live_snapshot(args.run) as path:
+        open_run(path)  # RunFileError, and ConfigError above: one line by cli.main
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")          # reported in the summary instead
+            res = analyze_run(path, forces=not args.no_forces, fit_window=window, dr=args.dr,
+                              t_f=t_f, seed=args.seed, progress=False)
+        s = res.summary()
+    s["path"] = args.run
     if args.json:
         print(json.dumps(s))
     else:

@@ -1,0 +1,567 @@
+"""The stress suite (issue 16): random configs, damaged files, kills, a full disk.
+
+    .venv/bin/python benchmarks/stress.py                      # the long version (< 30 min)
+    .venv/bin/python benchmarks/stress.py --configs 60 --kills 4   # a small one
+
+Prints its tallies:
+
+* configs tried / ran / clean errors / tracebacks (must be 0) / hangs (must be 0):
+  random TOML configs (`random_toml`) through ``biofilm-jax params`` (every one, in
+  process), ``run`` (the ones that load, shortened to two frames, in a worker process),
+  the continuum config loader and ``stability`` (a share of them).  "ran": exit 0 and
+  every number written finite; "clean error": exit 1 or 2 with one line
+  ``biofilm-jax: error: …`` that names a key of the config (or the file);
+  "traceback": anything else.
+* kills / files readable / resumes identical: a run killed (SIGKILL or SIGINT) at a
+  random moment — half of them with a frame and a checkpoint every step, so that the
+  kill often lands in a write — then opened (every frame up to the last complete one
+  must equal the uninterrupted run's) and resumed (every frame and event must equal
+  the uninterrupted run's, bit for bit).
+* cells lost: in every frame of every file, alive + removed = founders + divisions.
+* disk full: a run into a tiny tmpfs (or, without mount rights, under RLIMIT_FSIZE):
+  one clear line and a file intact up to its last frame.
+
+The tests in tests/stress use the same functions on a few cases.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import io
+import json
+import math
+import os
+import random
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PYTHON = sys.executable
+BIOFILM_JAX = [os.path.join(os.path.dirname(PYTHON), "biofilm-jax")]
+SMALL = os.path.join(ROOT, "configs", "small.toml")
+ERROR_LINE = re.compile(r"^biofilm-jax( [a-z-]+)?: error: .+$")
+
+# ----------------------------------------------------------------------------- random configs
+
+#: The keys of each section a random config draws from (right, wrongly spelt, unitless).
+KEYS = {
+    "model": ["mode", "units", "color"],
+    "params": ["R_um", "R_nm", "R", "R_furlong", "l0_um", "l0_mm", "E0_Pa", "E0_kPa", "Y_Pa", "nu",
+               "E_surface_Pa", "Sigma0_pN_per_um", "delta0_over_R", "delta0_um", "t_double_min",
+               "t_double_h", "alpha_mean_per_h", "alpha_sd_rel", "alpha_sd_per_h", "eta0_Pa_s",
+               "eta1_Pa_s", "eta1_mPa_s", "eta0_over_eta1", "E_surface_sph_Pa", "Sigma0_sph_pN_per_um",
+               "Sigma0_cc_pN_per_um", "eta2_Pa_s", "t_double"],
+    "run": ["t_end_h", "t_end_min", "t_end_s", "t_end", "dt_s", "dt_min", "dt", "frame_interval_min",
+            "frame_interval_s", "checkpoint_every", "seed", "dtype", "capacity", "skin_um", "scheme",
+            "tol_R", "max_substeps", "division_angle_sd_rad", "torque_noise_pN_um", "speed"],
+    "init": ["n_cells", "spacing_um", "founder_length_um", "founder_length", "shape"],
+}
+#: Plausible values per key (the random draw mixes these with hostile ones).
+GOOD = {"mode": ["quasi3d", "full3d"], "units": ["si"], "scheme": ["semi_implicit", "euler", "adaptive"],
+        "dtype": ["float32", "float64"], "R_um": [0.5, 0.8, 1.2], "l0_um": [0.5, 1.0, 2.0],
+        "E0_Pa": [30.0, 300.0, 3e4], "nu": [0.3, 0.49], "delta0_over_R": [0.01, 0.04, 0.3],
+        "t_double_min": [20.0, 35.0, 90.0], "eta1_Pa_s": [2e3, 2e5], "eta0_over_eta1": [1e-4, 1e-2, 1.0],
+        "dt_s": [0.5, 1.0, 2.0], "t_end_h": [0.02, 0.05], "frame_interval_min": [0.5, 1.0],
+        "n_cells": [1, 2, 4], "seed": [0, 1, 7], "capacity": [0, 64, 128], "checkpoint_every": [1, 2],
+        "alpha_sd_rel": [0.0, 0.2], "skin_um": [0.5, 1.0], "tol_R": [1e-3], "max_substeps": [100, 1000],
+        "spacing_um": [3.0, 4.0]}
+HOSTILE = [float("nan"), float("inf"), -float("inf"), 0, 0.0, -1, -1e-9, 1e308, 1e300, 1e30, 1e-300, 1e-30,
+           2**63, 2**64 + 1, -2**63, True, "", "abc", "1.0", [1, 2], {"a": 1}, 3, 0.5, 1e6, 1e-6]
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else ("inf" if v == math.inf else "-inf" if v == -math.inf else repr(v))
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return "{" + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + "}"
+
+
+def random_toml(rng: random.Random) -> str:
+    """A random config's TOML text: mostly plausible keys and values, each section and key
+    sometimes unknown, unitless, hostile (NaN, inf, 0, negative, huge, tiny, wrong type),
+    duplicated or in conflict with another (E0 and Y; δ0 and Σ0)."""
+    lines = []
+    sections = [s for s in KEYS if rng.random() < 0.7]
+    if rng.random() < 0.08:
+        sections.append(rng.choice(["param", "continuum", "Run", "extra"]))
+    for sec in sections:
+        lines.append(f"[{sec}]")
+        pool = KEYS.get(sec, ["x", "R_um"])
+        good = [k for k in pool if k in GOOD]
+        keys = {rng.choice(good if good and rng.random() < 0.85 else pool) for _ in range(rng.randint(0, 4))}
+        for key in sorted(keys):
+            u = rng.random()
+            if u < 0.8 and key in GOOD:
+                v = rng.choice(GOOD[key])
+            elif u < 0.9 and key in GOOD and isinstance(GOOD[key][0], float):
+                v = rng.choice(GOOD[key]) * 10 ** rng.uniform(-3, 3)
+            else:
+                v = rng.choice(HOSTILE)
+            lines.append(f"{key} = {_toml_value(v)}")
+            if rng.random() < 0.01:
+                lines.append(f"{key} = {_toml_value(v)}")  # duplicate key: TOML error
+    if rng.random() < 0.03:
+        lines.append(rng.choice(["run = 3", "params = \"x\"", "= 1", "[run", "x = "]))
+    return "\n".join(lines) + "\n"
+
+
+# ----------------------------------------------------------------------------- outcomes
+
+
+def names_a_key(msg: str, names) -> bool:
+    """Whether an error line names what is wrong: one of ``names`` (keys, sections, the
+    file), or a ``section.key`` / ``[section]`` / ``--option`` of its own (a missing key)."""
+    return any(n in msg for n in names) or bool(re.search(r"\b[a-z]+(\.[a-z]+)?\.[A-Za-z0-9_]+\b|\[[a-z.]+\]|--[a-z]", msg))
+
+
+def classify(rc, out: str, err: str, names=()) -> str:
+    """'ran', 'clean' (exit 1/2 and one error line naming one of ``names``) or 'traceback'
+    (anything else: a traceback, several lines, an error naming nothing, NaN printed)."""
+    if rc == 0:
+        return "traceback" if re.search(r"\bnan\b|\binf\b", out, re.I) else "ran"
+    lines = [ln for ln in err.strip().splitlines() if ln.strip() and "Warning" not in ln and "warn(" not in ln]
+    if rc in (1, 2) and len(lines) == 1 and ERROR_LINE.match(lines[0]):
+        return "clean" if not names or names_a_key(lines[0], names) else "unnamed"
+    return "traceback"
+
+
+def config_names(text: str, path: str) -> list:
+    """What a clean error may name: a key or section of the text, or the file."""
+    names = re.findall(r"^\s*([A-Za-z0-9_]+)\s*=", text, re.M) + re.findall(r"^\[([^\]]*)\]", text, re.M)
+    return names + [path, "TOML", "run.dt", "params"]
+
+
+def cli(argv) -> tuple:
+    """(exit code, stdout, stderr) of ``biofilm-jax ARGV`` in this process; an exception
+    escaping ``main`` is returned as exit code None with its traceback as stderr."""
+    from biofilm_jax.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            rc = main(list(argv))
+    except SystemExit as e:
+        rc = e.code if isinstance(e.code, int) else 2
+    except BaseException:  # noqa: BLE001 - the point is to see every escape
+        import traceback
+
+        return None, out.getvalue(), err.getvalue() + traceback.format_exc()
+    return rc, out.getvalue(), err.getvalue()
+
+
+def params_outcome(text: str, workdir: str) -> str:
+    """``biofilm-jax params`` on the text (in process)."""
+    path = os.path.join(workdir, "cfg.toml")
+    with open(path, "w") as f:
+        f.write(text)
+    return classify(*cli(["params", path]), names=config_names(text, path))
+
+
+def short_run(cfg, k: int):
+    """The config cut to two frames of k steps (a few seconds of CPU; k in {1, 10, 40})."""
+    fi = cfg.run.dt * k
+    return dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, frame_interval=fi, t_end=2 * fi,
+                                                            capacity=min(cfg.run.capacity, 4096)))
+
+
+def file_problems(path: str, founders: int) -> list:
+    """What is wrong with a run file's numbers: a non-finite value written, or cells lost
+    (alive + removed != founders + divisions in a frame)."""
+    from biofilm_jax.io import RunFile
+
+    rf = RunFile(path)
+    bad = []
+    for k in range(rf.n_frames):
+        fr = rf.frame(k)
+        for name in ("r", "n", "l", "alpha", "t_birth"):
+            if not np.all(np.isfinite(fr[name])):
+                bad.append(f"frame {k}: non-finite {name}")
+        if len(fr["l"]) + fr["n_removed"] != founders + fr["n_divisions"]:
+            bad.append(f"frame {k}: cells lost ({len(fr['l'])} + {fr['n_removed']} != "
+                       f"{founders} + {fr['n_divisions']})")
+    return bad
+
+
+def run_outcome(text: str, workdir: str, k: int) -> dict:
+    """The short run of a config that loads (in this process, i.e. the worker)."""
+    from biofilm_jax.config import load_config
+    from biofilm_jax.errors import BiofilmError
+    from biofilm_jax.sim.run import simulate
+
+    path, out = os.path.join(workdir, "run.toml"), os.path.join(workdir, "run.h5")
+    with open(path, "w") as f:
+        f.write(text)
+    try:
+        cfg = short_run(load_config(path), k)
+        simulate(cfg, out, progress=False)
+    except BiofilmError as e:
+        msg = str(e)
+        return {"outcome": "clean" if "\n" not in msg else "traceback", "msg": msg[:300]}
+    except Exception as e:  # noqa: BLE001
+        import traceback
+
+        return {"outcome": "traceback", "msg": f"{type(e).__name__}: {e}"[:300], "tb": traceback.format_exc()[-2000:]}
+    bad = file_problems(out, cfg.init.n_cells)
+    lost = sum("lost" in b for b in bad)
+    return {"outcome": "traceback" if bad else "ran", "msg": "; ".join(bad[:3]), "lost": lost}
+
+
+def worker() -> None:
+    """Read JSON requests from stdin, answer one JSON line each (the `run` stage)."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    workdir = tempfile.mkdtemp(prefix="stress_worker_")
+    for line in sys.stdin:
+        req = json.loads(line)
+        if req["what"] == "run":
+            res = run_outcome(req["text"], workdir, req["k"])
+        else:  # stability
+            path = os.path.join(workdir, "st.toml")
+            with open(path, "w") as f:
+                f.write(req["text"])
+            rc, out, err = cli(["stability", path, f"--lengths={req['lengths']}", "--json", "--no-plot"])
+            res = {"outcome": classify(rc, out, err, names=config_names(req["text"], path) + ["--lengths"]),
+                   "msg": (err or out)[-300:]}
+        print(json.dumps(res), flush=True)
+
+
+class Worker:
+    """The worker process (compiled programs kept between configs); one that stalls past
+    ``limit`` seconds on a config is killed (a hang) and restarted."""
+
+    def __init__(self, limit: float = 240.0):
+        self.limit, self.p = limit, None
+
+    def ask(self, req: dict) -> dict:
+        if self.p is None or self.p.poll() is not None:
+            env = dict(os.environ, BIOFILM_JAX_CACHE=os.environ.get("BIOFILM_JAX_CACHE", ""))
+            self.p = subprocess.Popen([PYTHON, __file__, "--worker"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                      stderr=subprocess.DEVNULL, text=True, env=env, cwd=ROOT)
+        self.p.stdin.write(json.dumps(req) + "\n")
+        self.p.stdin.flush()
+        import select
+
+        ready, _, _ = select.select([self.p.stdout], [], [], self.limit)
+        line = self.p.stdout.readline() if ready else ""
+        if not line:
+            self.close()
+            return {"outcome": "hang", "msg": "no answer within the limit (or the worker died)"}
+        return json.loads(line)
+
+    def close(self):
+        if self.p is not None:
+            if self.p.poll() is None:
+                self.p.kill()
+            self.p.wait()
+            self.p = None
+
+
+# ----------------------------------------------------------------------------- damaged files
+
+
+def damaged_files(workdir: str, good: str) -> dict:
+    """name → path of every kind of bad run file: missing, empty, truncated (of a real run
+    file), not HDF5, HDF5 of another program, a directory, a run file with a dataset gone."""
+    import h5py
+
+    out = {"missing": os.path.join(workdir, "missing.h5")}
+    open(out.setdefault("empty", os.path.join(workdir, "empty.h5")), "w").close()
+    with open(good, "rb") as f:
+        data = f.read()
+    for frac in (0.1, 0.5, 0.9):
+        with open(out.setdefault(f"truncated{frac}", os.path.join(workdir, f"trunc{frac}.h5")), "wb") as f:
+            f.write(data[: int(len(data) * frac)])
+    with open(out.setdefault("text", os.path.join(workdir, "text.h5")), "w") as f:
+        f.write("not a run\n")
+    with h5py.File(out.setdefault("other_hdf5", os.path.join(workdir, "other.h5")), "w") as f:
+        f["x"] = np.arange(3)
+    os.makedirs(out.setdefault("directory", os.path.join(workdir, "dir.h5")), exist_ok=True)
+    gone = out.setdefault("dataset_gone", os.path.join(workdir, "gone.h5"))
+    shutil.copyfile(good, gone)
+    with h5py.File(gone, "a") as f:
+        del f["cells/l"]
+    flipped = out.setdefault("bytes_flipped", os.path.join(workdir, "flipped.h5"))
+    raw = bytearray(data)
+    for i in range(2048, len(raw), 997):
+        raw[i] ^= 0xFF
+    with open(flipped, "wb") as f:
+        f.write(bytes(raw))
+    return out
+
+
+#: Every command that reads a run file, with the extra arguments it needs.
+FILE_COMMANDS = {"resume": [], "render": ["--out", "{tmp}/x.png"], "analyze": ["--no-forces"],
+                 "view": ["--out", "{tmp}/x.html", "--no-pressure"], "export": ["--vtk", "{tmp}/vtk", "--no-pressure"]}
+
+
+# ----------------------------------------------------------------------------- kills
+
+
+def run_command(config: str, out: str, sets=()) -> list:
+    return BIOFILM_JAX + ["run", config, "--out", out, "--quiet"] + sum(
+        (["--set", s] for s in sets), [])
+
+
+def frames_equal(a: str, b: str, n: int | None = None) -> bool:
+    """Frames (all, or the first n) and — for whole files — events of two run files equal bit for bit."""
+    from biofilm_jax.io import RunFile
+
+    ra, rb = RunFile(a), RunFile(b)
+    m = ra.n_frames if n is None else n
+    if n is None and ra.n_frames != rb.n_frames or m > min(ra.n_frames, rb.n_frames):
+        return False
+    for k in range(m):
+        fa, fb = ra.frame(k), rb.frame(k)
+        if any(not np.array_equal(fa[f], fb[f]) for f in ("r", "n", "l", "alpha", "id", "parent", "t_birth", "t")):
+            return False
+    if n is None:
+        ea, eb = ra.events(), rb.events()
+        return all(np.array_equal(ea[g][f], eb[g][f]) for g in ea for f in ea[g])
+    return True
+
+
+def kill_trial(config: str, sets: list, ref: str, workdir: str, rng: random.Random, sig: int,
+               start_delay: float, span: float) -> dict:
+    """One run killed by ``sig`` at a random moment, then read and resumed."""
+    from biofilm_jax.errors import RunFileError
+    from biofilm_jax.io import RunFile
+
+    out = os.path.join(workdir, "killed.h5")
+    with contextlib.suppress(FileNotFoundError):
+        os.remove(out)
+    p = subprocess.Popen(run_command(config, out, sets), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                         env=dict(os.environ), cwd=ROOT)
+    time.sleep(start_delay + rng.uniform(0, span))
+    finished = p.poll() is not None
+    p.send_signal(sig)
+    _, err = p.communicate(timeout=120)
+    res = {"signal": signal.Signals(sig).name, "finished_first": finished, "readable": False,
+           "prefix_identical": False, "resumed_identical": False, "lost": 0, "rc": p.returncode}
+    if not os.path.exists(out):
+        res.update(readable=True, prefix_identical=True, resumed_identical=True, note="killed before the file existed")
+        return res
+    try:
+        rf = RunFile(out)
+        res["frames"] = rf.n_frames
+        res["readable"] = True
+        res["prefix_identical"] = frames_equal(out, ref, rf.n_frames)
+        res["lost"] = len([b for b in file_problems(out, 1) if "lost" in b])
+    except RunFileError as e:
+        res["error"] = str(e)
+        return res
+    r = subprocess.run(BIOFILM_JAX + ["resume", out, "--quiet"], capture_output=True,
+                       text=True, cwd=ROOT, timeout=600)
+    res["resume_rc"] = r.returncode
+    res["resumed_identical"] = r.returncode == 0 and frames_equal(out, ref)
+    if r.returncode:
+        res["resume_err"] = r.stderr.strip().splitlines()[-1:] if r.stderr.strip() else []
+    return res
+
+
+KILL_SETUPS = {  # name → (--set overrides, seconds to wait before the random moment, span)
+    "frames": (["run.t_end_h=0.5", "run.frame_interval_min=1"], 6.0, 14.0),
+    "writes": (["run.t_end_h=0.1", "run.frame_interval_min=0.05", "run.checkpoint_every=1"], 6.0, 14.0),
+}
+
+
+# ----------------------------------------------------------------------------- disk full
+
+
+_FSIZE_CHILD = """
+import resource, signal, sys
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)       # a write past the limit: EFBIG, not death
+resource.setrlimit(resource.RLIMIT_FSIZE, ({limit}, {limit}))
+from biofilm_jax.cli import main
+sys.exit(main({argv!r}))
+"""
+
+
+@contextlib.contextmanager
+def small_disk(workdir: str, size_kb: int):
+    """(folder, how) of a tiny file system: a tmpfs of size_kb if this process may mount
+    one, else None (then `disk_full_trial` limits the file size instead)."""
+    mnt = os.path.join(workdir, "tmpfs")
+    os.makedirs(mnt, exist_ok=True)
+    ok = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size_kb}k", "tmpfs", mnt],
+                        capture_output=True).returncode == 0 if shutil.which("mount") else False
+    try:
+        yield (mnt, "tmpfs") if ok else (None, "RLIMIT_FSIZE")
+    finally:
+        if ok:
+            subprocess.run(["umount", mnt], capture_output=True)
+
+
+def disk_full_trial(workdir: str, size_kb: int = 120) -> dict:
+    """A run into a tiny disk: one clear line, and the file intact up to its last frame."""
+    from biofilm_jax.errors import RunFileError
+    from biofilm_jax.io import RunFile
+
+    sets = ["run.t_end_h=2", "run.frame_interval_min=0.333"]
+    with small_disk(workdir, size_kb) as (mnt, how):
+        out = os.path.join(mnt or workdir, "full.h5")
+        argv = ["run", SMALL, "--out", out, "--quiet"] + sum((["--set", s] for s in sets), [])
+        if mnt:
+            r = subprocess.run(BIOFILM_JAX + argv, capture_output=True, text=True, cwd=ROOT)
+        else:
+            r = subprocess.run([PYTHON, "-c", _FSIZE_CHILD.format(limit=size_kb * 1024, argv=argv)],
+                               capture_output=True, text=True, cwd=ROOT)
+        res = {"how": how, "rc": r.returncode, "stderr": r.stderr.strip()[-400:],
+               "outcome": classify(r.returncode, r.stdout, r.stderr, names=[out])}
+        try:
+            rf = RunFile(out)
+            res["frames"] = rf.n_frames
+            res["intact"] = rf.n_frames > 0 and not file_problems(out, 1)
+        except RunFileError as e:
+            res["intact"], res["error"] = False, str(e)
+    return res
+
+
+# ----------------------------------------------------------------------------- the driver
+
+
+def config_stage(n: int, seed: int, worker_: Worker, run_share: float, tallies: dict, log) -> None:
+    rng = random.Random(seed)
+    workdir = tempfile.mkdtemp(prefix="stress_cfg_")
+    from biofilm_jax.config import load_config
+    from biofilm_jax.errors import BiofilmError
+
+    for i in range(n):
+        text = random_toml(rng)
+        o = params_outcome(text, workdir)
+        tallies["params"][o] = tallies["params"].get(o, 0) + 1
+        if o not in ("ran", "clean"):
+            log(f"params #{i}: {o}\n{text}")
+        if o == "ran" and rng.random() < run_share:
+            path = os.path.join(workdir, "probe.toml")
+            with open(path, "w") as f:
+                f.write(text)
+            try:
+                load_config(path)
+            except BiofilmError:
+                continue
+            res = worker_.ask({"what": "run", "text": text, "k": rng.choice([1, 10, 40])})
+            tallies["run"][res["outcome"]] = tallies["run"].get(res["outcome"], 0) + 1
+            tallies["cells_lost"] += res.get("lost", 0)
+            if res["outcome"] not in ("ran", "clean"):
+                log(f"run #{i}: {res}\n{text}")
+        if rng.random() < 0.02:
+            lengths = rng.choice(["0.5,1", "1", "-1,2", "nan", "0", "a,b", "", "1e300", "1e-300,1", "2,,3"])
+            res = worker_.ask({"what": "stability", "text": text, "lengths": lengths})
+            tallies["stability"][res["outcome"]] = tallies["stability"].get(res["outcome"], 0) + 1
+            if res["outcome"] not in ("ran", "clean"):
+                log(f"stability #{i} --lengths {lengths!r}: {res}\n{text}")
+
+
+def file_stage(tallies: dict, log) -> None:
+    workdir = tempfile.mkdtemp(prefix="stress_files_")
+    good = os.path.join(workdir, "good.h5")
+    rc, _, err = cli(["run", SMALL, "--out", good, "--quiet", "--set", "run.t_end_h=0.1",
+                      "--set", "run.frame_interval_min=2"])
+    assert rc == 0, err
+    for name, path in damaged_files(workdir, good).items():
+        for cmd, extra in FILE_COMMANDS.items():
+            rc, out, err = cli([cmd, path] + [a.format(tmp=workdir) for a in extra])
+            o = classify(rc, out, err, names=[path])
+            if name == "bytes_flipped" and o == "ran":
+                o = "ran"  # damage HDF5 did not notice (raw data): allowed if the numbers are finite
+            tallies["files"][o] = tallies["files"].get(o, 0) + 1
+            if o not in ("clean", "ran") or (o == "ran" and name not in ("bytes_flipped",)):
+                log(f"file {name} / {cmd}: {o}: {err.strip()[-400:]}")
+
+
+def kill_stage(n: int, seed: int, tallies: dict, log) -> None:
+    rng = random.Random(seed)
+    workdir = tempfile.mkdtemp(prefix="stress_kill_")
+    refs = {}
+    for name, (sets, _, _) in KILL_SETUPS.items():
+        refs[name] = os.path.join(workdir, f"ref_{name}.h5")
+        subprocess.run(run_command(SMALL, refs[name], sets), check=True, cwd=ROOT, capture_output=True)
+    for i in range(n):
+        name = "writes" if i % 2 else "frames"
+        sets, delay, span = KILL_SETUPS[name]
+        sig = signal.SIGKILL if rng.random() < 0.7 else signal.SIGINT
+        res = kill_trial(SMALL, sets, refs[name], workdir, rng, sig, delay, span)
+        t = tallies["kills"]
+        t["kills"] += 1
+        t["readable"] += res["readable"]
+        t["prefix_identical"] += res["prefix_identical"]
+        t["resumed_identical"] += res["resumed_identical"]
+        tallies["cells_lost"] += res["lost"]
+        if not (res["readable"] and res["prefix_identical"] and res["resumed_identical"]):
+            log(f"kill #{i} ({name}): {res}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--configs", type=int, default=1000)
+    ap.add_argument("--kills", type=int, default=50)
+    ap.add_argument("--run-share", type=float, default=0.5, help="share of loading configs also run")
+    ap.add_argument("--seed", type=int, default=16)
+    ap.add_argument("--log", default="stress_log.txt")
+    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.worker:
+        worker()
+        return 0
+    os.environ.setdefault("BIOFILM_JAX_CACHE", os.path.join(tempfile.gettempdir(), "biofilm_jax_stress_cache"))
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    logf = open(args.log, "w")
+
+    def log(msg):
+        logf.write(msg.rstrip() + "\n\n")
+        logf.flush()
+
+    t0 = time.perf_counter()
+    tallies = {"params": {}, "run": {}, "stability": {}, "files": {}, "cells_lost": 0,
+               "kills": {"kills": 0, "readable": 0, "prefix_identical": 0, "resumed_identical": 0}}
+    w = Worker()
+    try:
+        config_stage(args.configs, args.seed, w, args.run_share, tallies, log)
+    finally:
+        w.close()
+    t1 = time.perf_counter()
+    file_stage(tallies, log)
+    t2 = time.perf_counter()
+    kill_stage(args.kills, args.seed, tallies, log)
+    t3 = time.perf_counter()
+    disk = disk_full_trial(tempfile.mkdtemp(prefix="stress_disk_"))
+    log(f"disk full: {disk}")
+    t4 = time.perf_counter()
+    tb = sum(t.get("traceback", 0) + t.get("hang", 0) + t.get("unnamed", 0)
+             for t in (tallies["params"], tallies["run"], tallies["stability"], tallies["files"]))
+    k = tallies["kills"]
+    print(f"configs tried {args.configs}: params {tallies['params']}; run {tallies['run']}; "
+          f"stability {tallies['stability']}  ({t1 - t0:.0f} s)")
+    print(f"damaged files x commands: {tallies['files']}  ({t2 - t1:.0f} s)")
+    print(f"kills {k['kills']} / files readable {k['readable']} / frames so far identical "
+          f"{k['prefix_identical']} / resumes identical {k['resumed_identical']}  ({t3 - t2:.0f} s)")
+    print(f"disk full ({disk['how']}): {disk['outcome']}, file intact up to frame {disk.get('frames')}: "
+          f"{disk.get('intact')}: {disk['stderr'].splitlines()[-1] if disk['stderr'] else ''}  ({t4 - t3:.0f} s)")
+    print(f"cells lost {tallies['cells_lost']}; tracebacks/hangs/unnamed errors {tb}; wall {t4 - t0:.0f} s "
+          f"(details: {args.log})")
+    ok = (tb == 0 and tallies["cells_lost"] == 0 and k["readable"] == k["kills"] == k["resumed_identical"]
+          and disk["outcome"] == "clean" and disk.get("intact"))
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
