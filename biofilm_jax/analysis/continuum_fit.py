@@ -140,10 +140,14 @@ def linear_pressure_fit(rho, p, weights=None) -> dict:
     Args: rho (K,) footprint fractions; p (K,) pN/μm; weights (K,) (default 1).
     Returns dict: ``lam`` (pN/μm), ``lam_se``, ``rho0``, ``rho0_se``, ``n``.
     """
+    n = int(len(np.asarray(rho)))
+    if n < 3:  # a line through two points has no error estimate (a small colony)
+        return {"lam": math.nan, "lam_se": math.nan, "rho0": math.nan, "rho0_se": math.nan,
+                "n": n}
     a, b, cov = _ols(rho, p, weights)
     g = np.array([-1.0 / b, a / b**2])
-    return {"lam": b, "lam_se": math.sqrt(cov[1, 1]), "rho0": -a / b,
-            "rho0_se": math.sqrt(float(g @ cov @ g)), "n": int(len(np.asarray(rho)))}
+    return {"lam": b, "lam_se": math.sqrt(max(cov[1, 1], 0.0)), "rho0": -a / b,
+            "rho0_se": math.sqrt(max(float(g @ cov @ g), 0.0)), "n": n}
 
 
 def darcy_drag(grad_p, flux, weights=None) -> dict:

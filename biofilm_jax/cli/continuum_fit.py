@@ -154,6 +154,12 @@ def cmd_continuum_fit(args) -> int:
     comb = CF.combine_fits(fits)
     values = _values(comb, args.beta)
     cont = None
+    bad = [k for k, v in values.items() if not np.isfinite(v)]
+    if bad and not args.no_continuum:
+        from ..errors import ConfigError
+
+        raise ConfigError(f"could not measure {', '.join(bad)} from {len(fits)} run(s) "
+                          "(too small a colony?); use --no-continuum or a longer run")
     if not args.no_continuum:
         t_h = float(max(f["window_h"][1] for f in fits))
         try:

@@ -43,18 +43,19 @@ def test_help_lists_the_command(capsys):
 
 @pytest.mark.slow
 def test_continuum_fit_on_a_small_run(tmp_path, capsys):
-    """configs/small.toml (4 h): the command prints the table, writes the figure and a
-    config that `biofilm-jax continuum` accepts, and its JSON holds finite α within 20 %
-    of the division-count rate (independent observable, same window)."""
+    """configs/small.toml (4 h, ~60 cells): too small for λ (fewer than 3 bins behind the
+    ρ_h peak, or a ρ̃0 < 0), so running the continuum is refused in one line; with --no-continuum the
+    command prints the table, writes the figure, and its JSON holds a finite α within
+    20 % of the division-count rate (independent observable, same window)."""
     run = str(tmp_path / "small.h5")
     assert cli_main(["run", "configs/small.toml", "--out", run, "--quiet"]) == 0
     png, toml = tmp_path / "f.png", tmp_path / "f.toml"
-    assert cli_main(["continuum-fit", run, "--plot", str(png), "--toml", str(toml),
+    assert cli_main(["continuum-fit", run, "--toml", str(toml), "--n-boot", "5"]) == 2
+    _one_line_error(capsys)                     # a NaN or an out-of-range value, named
+    assert not toml.exists()
+    assert cli_main(["continuum-fit", run, "--plot", str(png), "--no-continuum",
                      "--n-boot", "20"]) == 0
-    out = capsys.readouterr().out
-    assert "λ" in out and "c* =" in out and png.stat().st_size > 20000
-    assert cli_main(["continuum", str(toml), "--json"]) == 0
-    capsys.readouterr()
+    assert "λ" in capsys.readouterr().out and png.stat().st_size > 20000
     assert cli_main(["continuum-fit", run, "--json", "--no-continuum", "--n-boot", "5"]) == 0
     d = json.loads(capsys.readouterr().out)
     fit = d["runs"][0]
