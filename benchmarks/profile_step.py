@@ -38,6 +38,7 @@ def main(argv=None):
     ap.add_argument("--dtype", default="float32", choices=["float32", "float64"])
     ap.add_argument("--scheme", default="semi_implicit")
     ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--warmup", type=int, default=100, help="untimed steps first, to relax the cells")
     args = ap.parse_args(argv)
 
     import jax
@@ -62,8 +63,10 @@ def main(argv=None):
     carry = colony.new_carry(cells, h=cfg.run.dt, next_id=m, event_size=cap)
     run = Run(cfg, dtype, jax.random.PRNGKey(0))
     run.regrid(carry)
+    carry = run.advance(carry, args.warmup)  # relax the scene's initial overlaps first (as the ceiling does)
+    cells = carry.cells
     p, dt = run.params, jnp.asarray(cfg.run.dt, dtype)
-    _, ps = run.chunk(carry, 1)
+    new, ps = run.chunk(carry, 1)
     ps0 = ps
     pairs = ps.contacts.pairs
     rows = []
@@ -75,7 +78,7 @@ def main(argv=None):
 
     stale = dataclasses.replace(ps0, contacts=dataclasses.replace(ps0.contacts, stale=jnp.asarray(True)))
     piece("refresh (re-prune: jax-md update + prune)", lambda c, s: s.refresh(c, p)[1], cells, stale)
-    piece("refresh (no prune needed)", lambda c, s: s.refresh(c, p)[1], cells, ps0)
+    piece("refresh (no prune needed)", lambda c, s: s.refresh(c, p)[1], new.cells, ps0)  # the list's own state
     closest = piece("closest points of the contact pairs", lambda c: pair_closest(c.r, c.n, c.l, c.alive, pairs),
                     cells)
     piece("contact forces (grad of contact energy)", lambda c: jax.grad(contact_energy, argnums=(0, 1))(
@@ -88,8 +91,8 @@ def main(argv=None):
     scheme = schemes.scheme_named(args.scheme)
     piece(f"{args.scheme} displace (forces + solve)", lambda c: scheme.displace(c, pairs, p, dt), cells)
     piece("colony_step (whole step)", lambda cr, s: colony.colony_step(cr, s, p, dt, run.key, run.opts), carry, ps0)
-    ms20, _ = timed(lambda cr: run.chunk(cr, 20), carry, repeats=max(3, args.repeats // 4))
-    rows.append(("run_chunk of 20 steps, per step", ms20 / 20))
+    ms150, _ = timed(lambda cr: run.chunk(cr, 150), carry, repeats=max(3, args.repeats // 4))
+    rows.append(("run_chunk of 150 steps (one default frame), per step", ms150 / 150))
 
     print(f"{m} cells, capacity {cap}, {args.dtype}, {args.scheme}, contact pairs "
           f"{int(np.sum(np.asarray(pairs[0]) < cap))}, jax-md pairs {int(np.sum(np.asarray(ps0.nbrs.idx[0]) < cap))}")

@@ -16,7 +16,7 @@ def _cmd_bench(args) -> int:
         raise ConfigError(f"--sizes {args.sizes!r} is not allowed: must be comma-separated cell counts") from None
     scene = load_scene(args.scene) if args.scene else None
     rows = bench(sizes=sizes, dtypes=args.dtypes.split(","), schemes=args.schemes.split(","), steps=args.steps,
-                 repeats=args.repeats, mode=args.mode, scene=scene, dt=args.dt_s)
+                 repeats=args.repeats, mode=args.mode, scene=scene, dt=args.dt_s, warmup=args.warmup)
     if args.json:
         print(json.dumps(rows, indent=2))
     return 0
@@ -28,7 +28,8 @@ def register(sub) -> None:
     p.add_argument("--scene", metavar="FILE.npz", help="time the step on these cells instead: arrays r, n, l (μm)")
     p.add_argument("--dtypes", default="float32,float64")
     p.add_argument("--schemes", default="semi_implicit,euler")
-    p.add_argument("--steps", type=int, default=20, help="steps per timed chunk")
+    p.add_argument("--steps", type=int, default=150, help="steps per timed chunk (150: one frame of the default run)")
+    p.add_argument("--warmup", type=int, default=100, help="untimed steps first, to relax the cells")
     p.add_argument("--repeats", type=int, default=5, help="timed chunks (median reported)")
     p.add_argument("--mode", default="quasi3d", choices=["quasi3d", "full3d"])
     p.add_argument("--dt-s", type=float, help="time step (s); default: the config's (2 s quasi-3D)")

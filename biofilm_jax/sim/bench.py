@@ -18,15 +18,21 @@ import numpy as np
 __all__ = ["bench", "time_step"]
 
 
-def time_step(run, carry, steps: int, repeats: int) -> dict:
+def time_step(run, carry, steps: int, repeats: int, warmup: int = 0) -> dict:
     """Compile time and median wall time per step of ``run.chunk(carry, steps)``.
 
-    The first call (compile + one chunk) is timed alone; then ``repeats`` chunks, each
-    with ``block_until_ready``.  Returns a row: ms_per_step (median), min/max, compile_s
-    (the first call less one median chunk), pairs (jax-md), contacts (listed), prunes.
+    First ``warmup`` steps are run untimed (`run.Run.advance`, buffers grown as needed),
+    so that the timed chunks start from a relaxed state, not from a scene's initial
+    overlaps (which re-prune the contact list nearly every step).  The first timed call
+    (compile + one chunk) is timed alone; then ``repeats`` chunks from the same state,
+    each with ``block_until_ready``.  Returns a row: ms_per_step (median), min/max,
+    compile_s (the first call less one median chunk), pairs (jax-md), contacts
+    (listed), prunes (per chunk), capacity.
     """
     import jax
 
+    if warmup:
+        carry = run.advance(carry, warmup)
     cap = carry.cells.capacity
     t0 = time.perf_counter()
     c1, _ = run.chunk(carry, steps)
@@ -40,54 +46,78 @@ def time_step(run, carry, steps: int, repeats: int) -> dict:
         times.append(time.perf_counter() - t0)
     per_step = float(np.median(times)) / steps
     return dict(ms_per_step=1e3 * per_step, ms_min=1e3 * min(times) / steps, ms_max=1e3 * max(times) / steps,
-                compile_s=first - per_step * steps, pairs=int(np.sum(np.asarray(ps.nbrs.idx[0]) < cap)),
+                compile_s=first - per_step * steps, capacity=cap, pairs=int(np.sum(np.asarray(ps.nbrs.idx[0]) < cap)),
                 contacts=int(np.sum(np.asarray(ps.contacts.pairs[0]) < cap)), prunes=int(ps.contacts.n_prunes))
 
 
 HEADER = (f"{'cells':>6} {'dtype':>8} {'scheme':>14} {'compile/s':>9} {'ms/step':>8} "
-          f"{'cell-steps/s':>12} {'s per sim-min':>13} {'pairs':>8} {'contacts':>8} {'prunes':>6}")
+          f"{'cell-steps/s':>12} {'s per sim-min':>13} {'pairs':>8} {'contacts':>8} {'prunes':>6} {'dt/s':>6}")
 
 
 def bench(sizes=(100, 1000, 5000), dtypes=("float32", "float64"), schemes=("semi_implicit", "euler"),
-          steps=20, repeats=5, mode="quasi3d", dt=None, scene=None, out=print):
+          steps=150, repeats=5, mode="quasi3d", dt=None, scene=None, warmup=100, out=print):
     """Time the colony step; print one row per (size, dtype, scheme). Returns the rows.
 
     The cells are a packed disc of about each of ``sizes`` cells (`scenes.packed_colony`),
     or, with ``scene`` = (r, n, l) (`scenes.load_scene`), exactly those cells (sizes
     ignored).  They start at capacity ~1.25 × M (a power of two), in the config's
     default parameters of ``mode`` (growth and division included, as in a run).
+    ``warmup`` untimed steps relax the cells first; a timed chunk of ``steps`` steps
+    is one frame of the default run (150 steps of 2 s), which starts, as in a run, with
+    a rebuild of the jax-md list and a prune of the contact list.  Where the scheme is
+    unstable at the config's dt on these cells (explicit Euler at 2 s), dt is halved
+    until it is not; the row's ``dt`` says which it ran at.
     """
     import jax
-    import jax.numpy as jnp
-
-    from ..config import parse_config
-    from .colony import new_carry
-    from .run import Run
-    from .scenes import packed_colony
-    from .state import make_state
 
     rows = []
     out(HEADER)
     for dtype_name in dtypes:
         if dtype_name == "float64":
             jax.config.update("jax_enable_x64", True)
-        dtype = jnp.float64 if dtype_name == "float64" else jnp.float32
         for scheme in schemes:
-            cfg = parse_config({"model": {"mode": mode},
-                                "run": {"scheme": scheme, "dtype": dtype_name, **({"dt_s": dt} if dt else {})}})
             for n_cells in ([None] if scene is not None else sizes):
-                r, n, l = scene if scene is not None else packed_colony(n_cells, cfg.params)
-                m = len(l)
-                cap = 1 << int(np.ceil(np.log2(m * 1.25)))
-                state = make_state(r, n, l, float(cfg.params.alpha_mean), capacity=cap, dtype=dtype)
-                carry = new_carry(state, h=cfg.run.dt, next_id=m, event_size=cap)
-                run = Run(cfg, dtype, jax.random.PRNGKey(0))
-                run.regrid(carry)
-                row = dict(cells=m, dtype=dtype_name, scheme=scheme, **time_step(run, carry, steps, repeats))
-                row.update(cell_steps_per_s=m / (1e-3 * row["ms_per_step"]),
-                           s_per_sim_min=1e-3 * row["ms_per_step"] * 60.0 / cfg.run.dt, dt=cfg.run.dt)
+                row = _bench_row(n_cells, scene, dtype_name, scheme, mode, dt, steps, repeats, warmup)
                 rows.append(row)
-                out(f"{m:6d} {dtype_name:>8} {scheme:>14} {row['compile_s']:9.2f} {row['ms_per_step']:8.3f} "
+                out(f"{row['cells']:6d} {dtype_name:>8} {scheme:>14} {row['compile_s']:9.2f} {row['ms_per_step']:8.3f} "
                     f"{row['cell_steps_per_s']:12.3g} {row['s_per_sim_min']:13.3f} {row['pairs']:8d} "
-                    f"{row['contacts']:8d} {row['prunes']:6d}")
+                    f"{row['contacts']:8d} {row['prunes']:6d} {row['dt']:6.3g}")
     return rows
+
+
+def _bench_row(n_cells, scene, dtype_name, scheme, mode, dt, steps, repeats, warmup, halvings=8):
+    """One row of `bench`; at a dt the scheme cannot take on these cells (a step too large
+    or a non-finite state in the warm-up or the timed chunks), dt is halved (at most
+    ``halvings`` times) and the row reports the dt it ran at."""
+    import jax
+    import jax.numpy as jnp
+
+    from ..config import parse_config
+    from ..errors import SimulationError
+    from .colony import new_carry
+    from .run import Run
+    from .scenes import packed_colony
+    from .state import make_state
+
+    dtype = jnp.float64 if dtype_name == "float64" else jnp.float32
+    for attempt in range(halvings + 1):
+        cfg = parse_config({"model": {"mode": mode},
+                            "run": {"scheme": scheme, "dtype": dtype_name, **({"dt_s": dt} if dt else {})}})
+        dt = float(cfg.run.dt)
+        r, n, l = scene if scene is not None else packed_colony(n_cells, cfg.params)
+        m = len(l)
+        cap = 1 << int(np.ceil(np.log2(m * 1.25)))
+        state = make_state(r, n, l, float(cfg.params.alpha_mean), capacity=cap, dtype=dtype)
+        carry = new_carry(state, h=cfg.run.dt, next_id=m, event_size=cap)
+        run = Run(cfg, dtype, jax.random.PRNGKey(0))
+        run.regrid(carry)
+        try:
+            row = dict(cells=m, dtype=dtype_name, scheme=scheme, **time_step(run, carry, steps, repeats, warmup))
+            break
+        except SimulationError:
+            if attempt == halvings:
+                raise
+            dt = 0.5 * dt
+    row.update(cell_steps_per_s=m / (1e-3 * row["ms_per_step"]),
+               s_per_sim_min=1e-3 * row["ms_per_step"] * 60.0 / dt, dt=dt)
+    return row

@@ -98,7 +98,8 @@ def test_a_step_too_large_stops_with_one_line_and_keeps_the_file(tmp_path, capsy
 
 def test_bench_prints_rows(capsys):
     assert main(["bench", "--sizes", "30", "--dtypes", "float32", "--schemes", "euler", "--steps", "2",
-                 "--repeats", "1", "--json"]) == 0
+                 "--repeats", "1", "--warmup", "3", "--json"]) == 0
     out = capsys.readouterr().out
     rows = json.loads(out[out.rindex("\n[") + 1:])
     assert rows[0]["scheme"] == "euler" and rows[0]["ms_per_step"] > 0 and rows[0]["cells"] > 20
+    assert rows[0]["dt"] <= 2.0 and rows[0]["capacity"] >= rows[0]["cells"]
