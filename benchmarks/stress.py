@@ -251,7 +251,7 @@ class Worker:
 
     def ask(self, req: dict) -> dict:
         if self.p is None or self.p.poll() is not None:
-            env = dict(os.environ, BIOFILM_JAX_CACHE=os.environ.get("BIOFILM_JAX_CACHE", ""))
+            env = dict(os.environ, BIOFILM_JAX_CACHE=os.environ.get("BIOFILM_JAX_CACHE", ""), TMPDIR=tempfile.gettempdir())
             self.p = subprocess.Popen([PYTHON, __file__, "--worker"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                       stderr=subprocess.DEVNULL, text=True, env=env, cwd=ROOT)
         self.p.stdin.write(json.dumps(req) + "\n")
@@ -408,12 +408,12 @@ def small_disk(workdir: str, size_kb: int):
             subprocess.run(["umount", mnt], capture_output=True)
 
 
-def disk_full_trial(workdir: str, size_kb: int = 120) -> dict:
+def disk_full_trial(workdir: str, size_kb: int = 500) -> dict:
     """A run into a tiny disk: one clear line, and the file intact up to its last frame."""
     from biofilm_jax.errors import RunFileError
     from biofilm_jax.io import RunFile
 
-    sets = ["run.t_end_h=2", "run.frame_interval_min=0.333"]
+    sets = ["run.t_end_h=4", "run.frame_interval_min=0.333"]
     with small_disk(workdir, size_kb) as (mnt, how):
         out = os.path.join(mnt or workdir, "full.h5")
         argv = ["run", SMALL, "--out", out, "--quiet"] + sum((["--set", s] for s in sets), [])
@@ -431,6 +431,100 @@ def disk_full_trial(workdir: str, size_kb: int = 120) -> dict:
         except RunFileError as e:
             res["intact"], res["error"] = False, str(e)
     return res
+
+
+# ----------------------------------------------------------------------------- extreme physics
+
+#: The cases of the extreme-physics table: name → [params] overrides (on configs/default.toml).
+PHYSICS_CASES = {
+    "default": [],
+    "eta0/eta1 = 1e-7": ["params.eta0_over_eta1=1e-7"], "eta0/eta1 = 1e2": ["params.eta0_over_eta1=1e2"],
+    "E0 x 0.01": ["params.Y_Pa=4.5"], "E0 x 100": ["params.Y_Pa=45000.0"],
+    "delta0/R = 0.001": ["params.delta0_over_R=0.001"], "delta0/R = 0.5": ["params.delta0_over_R=0.5"],
+    "l0 = 0.2 um": ["params.l0_um=0.2"], "l0 = 5 um": ["params.l0_um=5.0"],
+    "R = 0.3 um": ["params.R_um=0.3"], "R = 2 um": ["params.R_um=2.0"],
+}
+LADDER = (4.0, 2.0, 1.0, 0.5, 0.25, 0.125)  # × the mode's config dt
+BASES = {"quasi3d": os.path.join(ROOT, "configs", "default.toml"), "full3d": os.path.join(ROOT, "configs", "full3d.toml")}
+
+
+def physics_config(sets: list, mode: str, scheme: str, dt_factor: float, t_end_h: float):
+    """The mode's config (default.toml, full3d.toml) with ``sets``, the scheme, dt × dt_factor
+    and 100 steps a frame (one compiled program for every dt)."""
+    from biofilm_jax.config import apply_overrides, parse_config, read_toml
+
+    data = read_toml(BASES[mode])
+    if any("eta0" in s for s in sets):
+        data["params"] = {k: v for k, v in data["params"].items() if not k.startswith("eta0")}
+    data["run"] = {k: v for k, v in data["run"].items() if not k.startswith(("t_end", "frame_interval"))}
+    cfg = parse_config(apply_overrides(data, sets + [f"run.scheme='{scheme}'", f"run.t_end_h={t_end_h}"]))
+    dt = cfg.run.dt * dt_factor
+    return dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, dt=dt, frame_interval=100 * dt))
+
+
+def physics_run(sets: list, mode: str, scheme: str, dt_factor: float, t_end_h: float) -> dict:
+    """One run: 'ok', or the error it stopped with, or 'SILENT' (non-finite, runaway or lost
+    cells that no error reported)."""
+    from biofilm_jax.errors import BiofilmError
+    from biofilm_jax.sim.run import simulate
+
+    cfg = physics_config(sets, mode, scheme, dt_factor, t_end_h)
+    t0 = time.perf_counter()
+    try:
+        res = simulate(cfg, None, progress=False)
+    except BiofilmError as e:
+        return {"ok": False, "dt": cfg.run.dt, "error": f"{type(e).__name__}: {e}", "wall": time.perf_counter() - t0}
+    c = res.cells
+    finite = all(np.all(np.isfinite(c[k])) for k in ("r", "n", "l"))
+    runaway = finite and (np.max(np.abs(c["r"][:, 2]), initial=0) > 50 * float(cfg.params.R) + 50
+                          or np.max(np.abs(c["r"]), initial=0) > 1e4)
+    lost = len(c["l"]) + res.summary["n_removed"] != cfg.init.n_cells + res.summary["n_divisions"]
+    ok = finite and not runaway and not lost
+    return {"ok": ok, "dt": cfg.run.dt, "error": None if ok else f"SILENT: finite={finite} runaway={runaway} lost={lost}",
+            "n": len(c["l"]), "vertical": res.summary["vertical_fraction"], "wall": time.perf_counter() - t0}
+
+
+def physics_case(sets, mode, scheme, t_end_h, log) -> dict:
+    """The largest stable dt of the ladder (from the config's dt: up while stable, down
+    while not) and what happens one rung above it."""
+    results = {}
+
+    def at(f):
+        if f not in results:
+            results[f] = physics_run(sets, mode, scheme, f, t_end_h)
+            log(f"  {mode} {scheme} {sets} dt x {f}: {results[f]}")
+        return results[f]
+
+    i = LADDER.index(1.0)
+    if at(1.0)["ok"]:
+        while i > 0 and at(LADDER[i - 1])["ok"]:
+            i -= 1
+    else:
+        while i < len(LADDER) - 1 and not at(LADDER[i + 1])["ok"]:
+            i += 1
+        i += 1
+    best = results[LADDER[i]] if i < len(LADDER) else None
+    above = results.get(LADDER[i - 1]) if i > 0 else None
+    return {"best": best, "above": above, "smallest": results[min(results)]}
+
+
+def physics_table(t_end_h: float, modes, schemes, log) -> str:
+    rows = ["| case | mode | scheme | largest stable dt (s) | cells at t_end, vertical | one rung above it |",
+            "|---|---|---|---|---|---|"]
+    for name, sets in PHYSICS_CASES.items():
+        for mode in modes:
+            for scheme in schemes:
+                r = physics_case(sets, mode, scheme, t_end_h, log)
+                b = r["best"] or {}
+                best = f"{b['dt']:g}" if b else f"< {r['smallest']['dt']:g}"
+                beyond = r["above"]["error"] if r["above"] else "(top of the ladder: stable)"
+                if not b:
+                    beyond = r["smallest"]["error"]
+                beyond = re.sub(r"\s+", " ", beyond.replace("|", "/"))[:260]
+                rows.append(f"| {name} | {mode} | {scheme} | {best} | "
+                            f"{b.get('n', '-')}, {100 * b.get('vertical', 0):.0f} % | {beyond} |")
+                print(rows[-1], flush=True)
+    return "\n".join(rows)
 
 
 # ----------------------------------------------------------------------------- the driver
@@ -515,10 +609,22 @@ def main(argv=None) -> int:
     ap.add_argument("--run-share", type=float, default=0.5, help="share of loading configs also run")
     ap.add_argument("--seed", type=int, default=16)
     ap.add_argument("--log", default="stress_log.txt")
+    ap.add_argument("--physics", action="store_true", help="the extreme-physics table instead (long)")
+    ap.add_argument("--physics-t-end-h", type=float, default=3.0)
+    ap.add_argument("--modes", default="quasi3d,full3d")
+    ap.add_argument("--schemes", default="semi_implicit,euler,adaptive")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
         worker()
+        return 0
+    if args.physics:
+        import jax
+
+        jax.config.update("jax_enable_x64", True)
+        with open(args.log, "w") as logf:
+            print(physics_table(args.physics_t_end_h, args.modes.split(","), args.schemes.split(","),
+                                lambda m: (logf.write(m + "\n"), logf.flush())))
         return 0
     os.environ.setdefault("BIOFILM_JAX_CACHE", os.path.join(tempfile.gettempdir(), "biofilm_jax_stress_cache"))
     import jax
@@ -534,18 +640,23 @@ def main(argv=None) -> int:
     tallies = {"params": {}, "run": {}, "stability": {}, "files": {}, "cells_lost": 0,
                "kills": {"kills": 0, "readable": 0, "prefix_identical": 0, "resumed_identical": 0}}
     w = Worker()
+    scratch = tempfile.mkdtemp(prefix="biofilm_jax_stress_")
+    tempfile.tempdir = scratch  # every stage's folders in one, removed at the end
     try:
         config_stage(args.configs, args.seed, w, args.run_share, tallies, log)
+        w.close()
+        t1 = time.perf_counter()
+        file_stage(tallies, log)
+        t2 = time.perf_counter()
+        kill_stage(args.kills, args.seed, tallies, log)
+        t3 = time.perf_counter()
+        disk = disk_full_trial(tempfile.mkdtemp(prefix="stress_disk_"))
+        log(f"disk full: {disk}")
+        t4 = time.perf_counter()
     finally:
         w.close()
-    t1 = time.perf_counter()
-    file_stage(tallies, log)
-    t2 = time.perf_counter()
-    kill_stage(args.kills, args.seed, tallies, log)
-    t3 = time.perf_counter()
-    disk = disk_full_trial(tempfile.mkdtemp(prefix="stress_disk_"))
-    log(f"disk full: {disk}")
-    t4 = time.perf_counter()
+        tempfile.tempdir = None
+        shutil.rmtree(scratch, ignore_errors=True)
     tb = sum(t.get("traceback", 0) + t.get("hang", 0) + t.get("unnamed", 0)
              for t in (tallies["params"], tallies["run"], tallies["stability"], tallies["files"]))
     k = tallies["kills"]

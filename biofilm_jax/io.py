@@ -282,6 +282,29 @@ class RunWriter:
     def flush(self):
         self.f.flush()
 
+    #: Bytes kept free beyond twice a write's own size (HDF5's metadata, the final flush).
+    SPACE_MARGIN = 256 * 1024
+
+    def ensure_space(self, nbytes: int, t: float) -> None:
+        """`RunFileError` unless the disk (and the process's file-size limit) leave room for
+        a write of about ``nbytes``: checked before HDF5 writes anything, because HDF5 left
+        with a failed write cannot even close its file cleanly (one crashed at exit)."""
+        need = 2 * int(nbytes) + self.SPACE_MARGIN
+        try:
+            st = os.statvfs(self.path)
+            free = st.f_bavail * st.f_frsize
+            size = os.fstat(self._lock).st_size if self._lock is not None else os.path.getsize(self.path)
+        except OSError:
+            return
+        import resource
+
+        soft = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+        room = min(free, soft - size if soft != resource.RLIM_INFINITY else free)
+        if room < need:
+            what = "the disk has" if room == free else "the file-size limit leaves"
+            raise RunFileError(f"{self.path}: no room to write the frame at t = {t:g} ({what} {max(room, 0)} bytes, "
+                               f"{need} needed); the file holds every frame before it")
+
     def close(self):
         """Close the file (a failure to flush it — a full disk — is an OSError) and drop
         the lock."""

@@ -353,8 +353,9 @@ def new_writer(out, cfg, carry):
 
     writer = RunWriter(out, config_to_dict(cfg), mode="w", float_dtype=cfg.run.dtype)
     try:
-        with one_write(writer, 0.0):
-            writer.write_frame(0.0, checkpoint.cells_dict(carry.cells), 0, 0)
+        cells = checkpoint.cells_dict(carry.cells)
+        with one_write(writer, 0.0, sum(a.nbytes for a in cells.values())):
+            writer.write_frame(0.0, cells, 0, 0)
             writer.flush()
     except BaseException:
         close_writer(writer, failing=True)
@@ -380,16 +381,18 @@ def _write_failure(writer, t: float, e: OSError) -> RunFileError:
 
 
 @contextlib.contextmanager
-def one_write(writer, t: float):
-    """One write to the run file that a Ctrl-C or SIGTERM does not cut in half: those
-    signals are held until it ends, then delivered (Ctrl-C: KeyboardInterrupt); a
-    failed write is one `RunFileError` naming the file, the time and why."""
+def one_write(writer, t: float, nbytes: int = 0):
+    """One write (of about ``nbytes``) to the run file that a Ctrl-C or SIGTERM does not
+    cut in half: those signals are held until it ends, then delivered (Ctrl-C:
+    KeyboardInterrupt); no room for it on the disk (`io.RunWriter.ensure_space`, checked
+    first) or a failed write is one `RunFileError` naming the file, the time and why."""
+    writer.ensure_space(nbytes, t)
     held = []
     main = threading.current_thread() is threading.main_thread()
     old = {sig: signal.signal(sig, lambda s, _f: held.append(s)) for sig in HELD_SIGNALS} if main else {}
     try:
         yield
-    except OSError as e:
+    except (OSError, RuntimeError) as e:  # h5py raises a failed flush as a RuntimeError
         raise _write_failure(writer, t, e) from None
     finally:
         for sig, handler in old.items():
@@ -403,7 +406,7 @@ def close_writer(writer, failing: bool):
     the run is already ``failing`` (then its own error is the one reported)."""
     try:
         writer.close()
-    except OSError as e:
+    except (OSError, RuntimeError) as e:
         if not failing:
             raise RunFileError(f"{writer.path}: cannot close the run file ({_why(e)})") from None
 
@@ -412,11 +415,12 @@ def write_chunk(writer, carry, cells, run, with_checkpoint: bool):
     """The chunk's events and its last frame (and a checkpoint) into the run file, flushed
     (as `one_write`: not cut in half by Ctrl-C; a failed write is a `RunFileError`)."""
     div, rem = checkpoint.events_dicts(carry.events)
-    with one_write(writer, float(carry.t)):
+    arrays, attrs = checkpoint.checkpoint(carry, run) if with_checkpoint else ({}, {})
+    nbytes = sum(np.asarray(a).nbytes for d in (cells, arrays, div, rem) for a in d.values())
+    with one_write(writer, float(carry.t), nbytes):
         writer.write_events(div, rem)
         writer.write_frame(float(carry.t), cells, int(carry.n_removed), int(carry.n_divisions))
         if with_checkpoint:
-            arrays, attrs = checkpoint.checkpoint(carry, run)
             attrs["frame"] = writer.f["frames/t"].shape[0]
             writer.write_checkpoint(arrays, attrs)
         writer.flush()
