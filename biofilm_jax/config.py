@@ -209,7 +209,7 @@ def read_toml(path, wording: _Wording = _MODEL_WORDING) -> dict:
 
 # ----------------------------------------------------------------------------- [run], [init]
 
-SCHEMES = ("semi_implicit", "euler", "adaptive")
+SCHEMES = ("semi_implicit", "euler", "extrapolated", "adaptive")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -220,8 +220,10 @@ class RunConfig:
       t_end: simulated duration (s).
       dt: mechanics step (s).
       scheme: "semi_implicit" (block-Jacobi linearly implicit Euler, default)
-        "euler" (explicit), or "adaptive" (error-controlled substeps of the
-        semi-implicit step, tolerance ``tol``).
+        "euler" (explicit), "extrapolated" (two semi-implicit half steps and one
+        full step, Richardson-extrapolated: second order at a fixed dt), or
+        "adaptive" (error-controlled substeps of the semi-implicit step, tolerance
+        ``tol``).
       frame_interval: time between saved frames (s); also the chunk length.
       checkpoint_every: frames between checkpoints.
       seed: random seed (growth rates at birth).

@@ -12,6 +12,9 @@ of the colony (growth and division are done by `colony.colony_step` after it):
                   the per-cell stiffness blocks (`physics.stiffness`): the stiff per-cell
                   modes (height, tilt, a cell against its own contacts) are implicit,
                   so dt is set by accuracy, not by the fastest mode — first order.
+  `Extrapolated`  `SemiImplicit` over dt and over two halves of dt, Richardson-
+                  extrapolated, 2 q_{dt/2,dt/2} − q_dt: second order at a fixed step, two
+                  force/stiffness evaluations and three block solves per step.
   `Adaptive`      error-controlled substeps of `SemiImplicit` by step doubling with
                   Richardson extrapolation (second order), tolerance in units of R.
 
@@ -35,7 +38,7 @@ from ..physics.stiffness import contact_gn_sums, packed_stiffness, surface_force
 from .contacts import centre_line_move
 from .state import CellState
 
-__all__ = ["Scheme", "Euler", "SemiImplicit", "Adaptive", "SCHEMES", "scheme_named", "Advance",
+__all__ = ["Scheme", "Euler", "SemiImplicit", "Extrapolated", "Adaptive", "SCHEMES", "scheme_named", "Advance",
            "mechanics_forces"]
 
 
@@ -162,6 +165,52 @@ class SemiImplicit(Scheme):
         return _moved(cells, dr, dn)
 
 
+def _extrapolate(cells: CellState, coarse, fine):
+    """(r, n) = 2·fine − coarse for the live cells, n renormalised (Richardson, order 1 → 2);
+    ``coarse``, ``fine``: (r, n) of one step of dt and of two steps of dt/2."""
+    live = cells.alive[:, None]
+    r = jnp.where(live, 2.0 * fine[0] - coarse[0], cells.r)
+    n = 2.0 * fine[1] - coarse[1]
+    n = jnp.where(live, n / jnp.linalg.norm(jnp.where(live, n, 1.0), axis=-1, keepdims=True), cells.n)
+    return r, n
+
+
+@dataclasses.dataclass(frozen=True)
+class Extrapolated(Scheme):
+    """Richardson-extrapolated linearly implicit Euler at a fixed step; second order.
+
+    One `SemiImplicit` step of dt gives q_dt, two of dt/2 give q_{dt/2,dt/2} (the first
+    of them shares the force/stiffness evaluation of the step of dt); the result is
+    2 q_{dt/2,dt/2} − q_dt.  The linearly implicit step's local error is C(q) dt² + O(dt³)
+    for any smooth stiffness approximation D (its error has an expansion in dt, the
+    basis of extrapolation methods such as LIMEX), so the combination cancels the dt²
+    term: local error O(dt³), global O(dt²) — checked against a converged reference
+    by the fitted slope of log error against log dt (tests).  It is `Adaptive`'s
+    attempt without the error control, at the cost of about two semi-implicit steps.
+    Its stability function on a linear mode with the exact stiffness, R(z) =
+    2/(1 − z/2)² − 1/(1 − z), z = −k dt/m, lies in (0, 1) for every z < 0 and → 0 as
+    z → −∞ (stiff modes are damped, not amplified).
+    """
+
+    name: ClassVar[str] = "extrapolated"
+    order: ClassVar[int] = 2
+
+    def advance(self, cells, ps, params, dt, h, noise=None) -> Advance:
+        ps, pairs = ps.refresh(cells, params)
+        terms = _terms(cells, pairs, params, stiffness=True, noise=noise)  # shared by dt and dt/2
+        r1, n1, _ = SemiImplicit.displace_with(cells, terms, dt)
+        rh, nh, _ = SemiImplicit.displace_with(cells, terms, 0.5 * dt)
+        mid = cells.replace(r=rh, n=nh)
+        ps, pairs = ps.refresh(mid, params)  # the list stays valid for the half-step state
+        r2, n2, _ = SemiImplicit().displace(mid, pairs, params, 0.5 * dt, noise)
+        r, n = _extrapolate(cells, (r1, n1), (r2, n2))
+        move = jnp.where(cells.alive, centre_line_move(r - cells.r, n - cells.n, cells.l), 0.0)
+        return Advance(r, n, ps, move, h, jnp.int32(1), jnp.asarray(False))
+
+    def displace(self, cells, pairs, params, dt, noise=None):
+        raise TypeError("Extrapolated refreshes the pairs at its half step: call advance(), not displace()")
+
+
 @dataclasses.dataclass(frozen=True)
 class Adaptive(Scheme):
     """Error-controlled substeps of `SemiImplicit` (step doubling, Richardson); second order.
@@ -227,7 +276,7 @@ class Adaptive(Scheme):
 
 
 #: The schemes by the name a config gives (`run.scheme`).
-SCHEMES = {cls.name: cls for cls in (SemiImplicit, Euler, Adaptive)}
+SCHEMES = {cls.name: cls for cls in (SemiImplicit, Euler, Extrapolated, Adaptive)}
 
 
 def scheme_named(name: str, **options) -> Scheme:

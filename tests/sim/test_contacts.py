@@ -198,3 +198,16 @@ def test_contact_list_run_follows_the_all_pairs_run_adaptive():
     np.testing.assert_array_equal(alive, np.asarray(dense.cells.alive))
     np.testing.assert_allclose(np.asarray(listed.cells.r)[alive], np.asarray(dense.cells.r)[alive], atol=1e-9)
     np.testing.assert_allclose(np.asarray(listed.cells.n)[alive], np.asarray(dense.cells.n)[alive], atol=1e-9)
+
+
+@pytest.mark.slow
+def test_contact_list_run_follows_the_all_pairs_run_extrapolated():
+    """The same with the "extrapolated" scheme, which re-checks the list at its half step."""
+    cfg, carry = dividing_colony()
+    cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, scheme="extrapolated"))
+    listed, ps, dense = listed_and_dense(cfg, carry, 60)
+    assert int(listed.status) == 0 and int(listed.n_divisions) >= 1 and int(listed.n_removed) == 1
+    alive = np.asarray(listed.cells.alive)
+    np.testing.assert_array_equal(alive, np.asarray(dense.cells.alive))
+    np.testing.assert_allclose(np.asarray(listed.cells.r)[alive], np.asarray(dense.cells.r)[alive], atol=1e-9)
+    np.testing.assert_allclose(np.asarray(listed.cells.n)[alive], np.asarray(dense.cells.n)[alive], atol=1e-9)

@@ -248,3 +248,41 @@ def test_adaptive_scheme_meets_its_tolerance():
     # and it is not trivially loose: the first-order step at the same 2 s is much worse
     coarse = final("semi_implicit", 2.0, 3)
     assert np.abs(np.asarray(coarse.cells.r - ref)[live]).max() > 3 * err
+
+
+def test_extrapolated_scheme_is_second_order_and_semi_implicit_first():
+    """Orders of the fixed-step schemes, fitted on the three pressed, tilted cells.
+
+    The cells relax for 4 s (they move ≈ 0.015 μm, tilt ≈ 0.04).  Reference: the
+    semi-implicit step at dt = 0.01 s and 0.005 s, Richardson-extrapolated (error
+    O(dt²) ≈ 1e-6 of the motion, far below the errors measured).  The error at
+    dt = 0.25 … 0.03125 s (max over cells of |Δr| and (ℓ0/2)·|Δn| in μm) is fitted by
+    log err = p log dt + c: a method of order p has err ∝ dt^p once dt is small
+    against the relaxation times (η0/(3E) ≈ 2.3 s here), so the slope is ≈ 1 for
+    `semi_implicit` (linearly implicit Euler) and ≈ 2 for `extrapolated`
+    (2 q_{dt/2,dt/2} − q_dt cancels the dt² local error).
+    """
+    cfg, carry, key = few_cell_carry(mode="quasi3d")
+    p = cfg.params.astype(jnp.float64)
+    run = jax.jit(simulate_dense, static_argnames=("n_steps", "opts"))
+
+    def final(scheme, dt, T=4.0, k=4):
+        c, opts = carry, StepOptions(mode="quasi3d", scheme=scheme)
+        for _ in range(int(round(T / (k * dt)))):
+            c = run(c, p, jnp.float64(dt), key, n_steps=k, opts=opts)
+        assert int(c.status) == 0
+        return np.asarray(c.cells.r)[:3], np.asarray(c.cells.n)[:3]
+
+    a, b = final("semi_implicit", 0.01), final("semi_implicit", 0.005)
+    ref = [2 * y - x for x, y in zip(a, b)]
+    dts = np.array([0.25, 0.125, 0.0625, 0.03125])
+    slopes, errs = {}, {}
+    for scheme in ("semi_implicit", "extrapolated"):
+        e = []
+        for dt in dts:
+            r, n = final(scheme, float(dt))
+            e.append(max(np.abs(r - ref[0]).max(), 0.5 * float(cfg.params.l0) * np.abs(n - ref[1]).max()))
+        errs[scheme], slopes[scheme] = e, np.polyfit(np.log(dts), np.log(e), 1)[0]
+    assert 0.75 < slopes["semi_implicit"] < 1.2, slopes
+    assert 1.8 < slopes["extrapolated"] < 2.3, slopes
+    assert errs["extrapolated"][1] < 0.1 * errs["semi_implicit"][1]  # and it pays at dt = 0.125 s
