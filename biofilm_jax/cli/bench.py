@@ -5,8 +5,33 @@ from __future__ import annotations
 import json
 
 
+def _use_device(name: str) -> None:
+    """Run JAX on "cpu" or "gpu" (before its first use); one clear line if there is none."""
+    import os
+
+    from ..errors import ConfigError
+
+    platform = {"cpu": "cpu", "gpu": "cuda"}[name]
+    import jax
+
+    before = jax.config.jax_platforms
+    try:
+        jax.config.update("jax_platforms", platform)
+        jax.devices()
+    except Exception as e:  # jax raises RuntimeError or AssertionError, by version
+        jax.config.update("jax_platforms", before)
+        why = (str(e).splitlines() or [type(e).__name__])[0][:120]
+        raise ConfigError(f"--device {name} is not available here ({why}): "
+                          "for a GPU install the [cuda] extra (pip install -e \".[cuda]\") on a machine with "
+                          "an NVIDIA GPU") from None
+    os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+
+
 def _cmd_bench(args) -> int:
     from ..errors import ConfigError
+
+    if args.device:
+        _use_device(args.device)
     from ..sim.bench import bench
     from ..sim.scenes import load_scene
 
@@ -33,6 +58,7 @@ def register(sub) -> None:
     p.add_argument("--repeats", type=int, default=5, help="timed chunks (median reported)")
     p.add_argument("--mode", default="quasi3d", choices=["quasi3d", "full3d"])
     p.add_argument("--dt-s", type=float, help="time step (s); default: the config's (2 s quasi-3D)")
+    p.add_argument("--device", choices=["cpu", "gpu"], help="run on this device (default: JAX's default)")
     p.add_argument("--json", action="store_true", help="also print the rows as JSON")
     p.set_defaults(func=_cmd_bench)
 

@@ -6,11 +6,15 @@ growing colony), for each dtype and scheme: compile time (first call, alone),
 then the median of ``repeats`` timed chunks of ``steps`` steps (with
 ``block_until_ready``), reported as ms per step, cell-steps per second and
 wall time per simulated minute at the config's dt; also the jax-md pairs, the
-listed contacts (`contacts`) and the prunes in the last chunk.
+listed contacts (`contacts`) and the prunes in the last chunk, and the peak resident
+memory of the process after the row, with its growth since the first row per cell
+(with sizes in increasing order, each size's own peak; host memory, not a GPU's).
 """
 
 from __future__ import annotations
 
+import resource
+import sys
 import time
 
 import numpy as np
@@ -51,7 +55,7 @@ def time_step(run, carry, steps: int, repeats: int, warmup: int = 0) -> dict:
 
 
 HEADER = (f"{'cells':>6} {'dtype':>8} {'scheme':>14} {'compile/s':>9} {'ms/step':>8} "
-          f"{'cell-steps/s':>12} {'s per sim-min':>13} {'pairs':>8} {'contacts':>8} {'prunes':>6} {'dt/s':>6}")
+          f"{'cell-steps/s':>12} {'s per sim-min':>13} {'pairs':>8} {'contacts':>8} {'prunes':>6} {'dt/s':>6} {'peak MB':>8} {'KB/cell':>7}")
 
 
 def bench(sizes=(100, 1000, 5000), dtypes=("float32", "float64"), schemes=("semi_implicit", "euler"),
@@ -71,18 +75,28 @@ def bench(sizes=(100, 1000, 5000), dtypes=("float32", "float64"), schemes=("semi
     import jax
 
     rows = []
+    out(f"device: {jax.devices()[0].platform} ({jax.devices()[0].device_kind}), {len(jax.devices())} device(s)")
     out(HEADER)
+    base = peak_rss_mb()
     for dtype_name in dtypes:
         if dtype_name == "float64":
             jax.config.update("jax_enable_x64", True)
         for scheme in schemes:
             for n_cells in ([None] if scene is not None else sizes):
                 row = _bench_row(n_cells, scene, dtype_name, scheme, mode, dt, steps, repeats, warmup)
+                row.update(peak_rss_mb=peak_rss_mb(), rss_base_mb=base,
+                           kb_per_cell=1e3 * (peak_rss_mb() - base) / row["cells"])
                 rows.append(row)
                 out(f"{row['cells']:6d} {dtype_name:>8} {scheme:>14} {row['compile_s']:9.2f} {row['ms_per_step']:8.3f} "
                     f"{row['cell_steps_per_s']:12.3g} {row['s_per_sim_min']:13.3f} {row['pairs']:8d} "
-                    f"{row['contacts']:8d} {row['prunes']:6d} {row['dt']:6.3g}")
+                    f"{row['contacts']:8d} {row['prunes']:6d} {row['dt']:6.3g} {row['peak_rss_mb']:8.0f} {row['kb_per_cell']:7.1f}")
     return rows
+
+
+def peak_rss_mb() -> float:
+    """The process's peak resident memory so far (MB; host memory, not a GPU's)."""
+    kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return kb / 1024.0 if sys.platform != "darwin" else kb / 2**20
 
 
 def _bench_row(n_cells, scene, dtype_name, scheme, mode, dt, steps, repeats, warmup, halvings=8):

@@ -103,3 +103,19 @@ def test_bench_prints_rows(capsys):
     rows = json.loads(out[out.rindex("\n[") + 1:])
     assert rows[0]["scheme"] == "euler" and rows[0]["ms_per_step"] > 0 and rows[0]["cells"] > 20
     assert rows[0]["dt"] <= 2.0 and rows[0]["capacity"] >= rows[0]["cells"]
+
+
+def test_bench_on_a_missing_gpu_is_one_line():
+    """``bench --device gpu`` where JAX finds no GPU: exit 2 and one line naming the extra
+    (in a subprocess: choosing a JAX platform is process-wide)."""
+    import subprocess
+    import sys
+
+    probe = subprocess.run([sys.executable, "-c", "import jax; jax.devices('gpu')"], capture_output=True)
+    if probe.returncode == 0:
+        pytest.skip("a GPU is present")
+    p = subprocess.run([sys.executable, "-c", "import sys; from biofilm_jax.cli import main; "
+                        "sys.exit(main(['bench', '--device', 'gpu', '--sizes', '30']))"], capture_output=True, text=True)
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--device gpu is not available" in lines[0] and "[cuda]" in lines[0]

@@ -1,0 +1,263 @@
+"""Work–precision of the time-stepping schemes (issue 11, item 3): a table, a figure.
+
+Two studies, each resumable (runs already on disk are reused):
+
+  trajectories  (a) one colony grown before the onset (default 3 h, float64, quasi-3D),
+                by every scheme at several dt, against a tight float64 reference
+                (`extrapolated` at dt = 0.0625 s): the RMS distance of the cells' centres
+                (matched by id: growth is exact and divisions happen at the same times in
+                every run, so the cells are the same) in units of R, and the largest
+                ||n_z| − |n_z,ref||, against wall time (compile apart: each run twice, the
+                second timed) and against force evaluations (per step: euler and
+                semi_implicit 1, extrapolated 2, adaptive 2 per attempt).
+  statistics    (b) whole default 10-h runs (`configs/default.toml`, float32) for each
+                (scheme, dt) and ≥ 4 seeds, through the CLI in subprocesses: onset time,
+                vertical fraction at 10 h, expansion speed (`analysis.sweep.member_row`)
+                and the total-variation distance between the pooled P(|n_z|) of the
+                surface cells at 10 h and the reference configuration's, with the seed
+                spread (the same distance between seeds of the reference itself is the
+                noise floor).
+
+    python benchmarks/work_precision.py trajectories --out /tmp/wp            # ~10 min
+    python benchmarks/work_precision.py statistics --out /tmp/wp --seeds 4    # ~40 min
+    python benchmarks/work_precision.py report --out /tmp/wp --figure docs/work_precision.png
+
+A measuring tool, not a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+#: (scheme, dt s) of the trajectory study; the reference is REF.
+TRAJ = [("euler", 0.25), ("euler", 0.5), ("euler", 1.0),
+        ("semi_implicit", 0.25), ("semi_implicit", 0.5), ("semi_implicit", 1.0), ("semi_implicit", 2.0),
+        ("semi_implicit", 4.0), ("extrapolated", 0.5), ("extrapolated", 1.0), ("extrapolated", 2.0),
+        ("extrapolated", 4.0), ("extrapolated", 8.0), ("adaptive:1e-3", 10.0), ("adaptive:1e-4", 10.0)]
+REF = ("extrapolated", 0.0625)
+#: (scheme, dt s) of the statistics study; the first is the reference.
+STATS = [("semi_implicit", 1.0), ("semi_implicit", 2.0), ("semi_implicit", 4.0),
+         ("extrapolated", 4.0), ("extrapolated", 8.0), ("euler", 0.5)]
+EVALS = {"euler": 1, "semi_implicit": 1, "extrapolated": 2}
+NZ_BINS = np.linspace(0.0, 1.0, 21)
+
+
+def _config(scheme: str, dt: float, t_end_h: float, dtype: str):
+    from biofilm_jax.config import load_config
+
+    name, _, tol = scheme.partition(":")
+    sets = [f"run.t_end_h={t_end_h}", f'run.dtype="{dtype}"', "run.frame_interval_min=30",
+            f'run.scheme="{name}"', f"run.dt_s={dt}"] + ([f"run.tol_R={tol}"] if tol else [])
+    return load_config(os.path.join(ROOT, "configs", "default.toml"), sets)
+
+
+def _one_trajectory(scheme, dt, t_end_h):
+    """(cells dict, wall s of the second run, force evaluations) of one run."""
+    from biofilm_jax.sim.run import simulate
+
+    cfg = _config(scheme, dt, t_end_h, "float64")
+    simulate(cfg, None, progress=False)  # compile
+    t0 = time.perf_counter()
+    res = simulate(cfg, None, progress=False)
+    wall = time.perf_counter() - t0
+    name = scheme.partition(":")[0]
+    steps = int(round(cfg.run.t_end / cfg.run.dt))
+    evals = 2 * int(res.n_substeps) if name == "adaptive" else EVALS[name] * steps
+    return res.cells, wall, evals
+
+
+def trajectories(out: str, t_end_h: float) -> None:
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    path = os.path.join(out, "trajectories.json")
+    rows = json.load(open(path)) if os.path.exists(path) else []
+    done = {(r["scheme"], r["dt"]) for r in rows}
+    ref_cells, ref_wall, ref_evals = _one_trajectory(*REF, t_end_h)
+    R = 0.8
+    for scheme, dt in TRAJ:
+        if (scheme, dt) in done:
+            continue
+        try:
+            cells, wall, evals = _one_trajectory(scheme, dt, t_end_h)
+        except Exception as e:  # an unstable scheme at this dt: recorded, not fatal
+            rows.append(dict(scheme=scheme, dt=dt, error=f"{type(e).__name__}: {e}"))
+            print(f"{scheme:>14} dt={dt:g}: {rows[-1]['error']}", flush=True)
+            continue
+        common, ia, ib = np.intersect1d(cells["id"], ref_cells["id"], return_indices=True)
+        d = np.linalg.norm(cells["r"][ia] - ref_cells["r"][ib], axis=1) / R
+        dn = np.abs(np.abs(cells["n"][ia, 2]) - np.abs(ref_cells["n"][ib, 2]))
+        rows.append(dict(scheme=scheme, dt=dt, wall_s=wall, force_evals=evals, cells=int(len(cells["id"])),
+                         matched=int(len(common)), rms_dr_R=float(np.sqrt(np.mean(d ** 2))),
+                         max_dnz=float(dn.max())))
+        print(json.dumps(rows[-1]), flush=True)
+        json.dump(rows, open(path, "w"), indent=1)
+    json.dump(rows, open(path, "w"), indent=1)
+    print(f"reference {REF}: {len(ref_cells['id'])} cells, wall {ref_wall:.1f} s, {ref_evals} force evaluations")
+
+
+def _run_file(out, scheme, dt, seed):
+    return os.path.join(out, "stats", f"{scheme.replace(':', '_')}_dt{dt:g}_s{seed}.h5")
+
+
+def statistics(out: str, seeds: int, t_end_h: float) -> None:
+    os.makedirs(os.path.join(out, "stats"), exist_ok=True)
+    exe = os.path.join(os.path.dirname(sys.executable), "biofilm-jax")
+    for seed in range(seeds):
+        for scheme, dt in STATS:
+            f = _run_file(out, scheme, dt, seed)
+            if os.path.exists(f + ".done"):
+                continue
+            name, _, tol = scheme.partition(":")
+            cmd = [exe, "run", os.path.join(ROOT, "configs", "default.toml"), "--out", f, "--quiet",
+                   "--set", f'run.scheme="{name}"', "--set", f"run.dt_s={dt}", "--set", f"run.seed={seed}",
+                   "--set", f"run.t_end_h={t_end_h}"] + (["--set", f"run.tol_R={tol}"] if tol else [])
+            t0 = time.perf_counter()
+            p = subprocess.run(cmd, capture_output=True, text=True)
+            wall = time.perf_counter() - t0
+            msg = p.stderr.strip().splitlines()[-1] if p.returncode else ""
+            with open(f + ".done", "w") as fh:
+                json.dump(dict(rc=p.returncode, wall_s=wall, error=msg), fh)
+            print(f"{scheme:>14} dt={dt:g} seed={seed}: rc={p.returncode} {wall:.0f} s {msg}", flush=True)
+
+
+def _nz_histogram(path):
+    from biofilm_jax.io import RunFile
+    from biofilm_jax.physics.surface import touches_surface
+
+    rf = RunFile(path)
+    c = rf.frame(rf.n_frames - 1)
+    surf = touches_surface(c["r"], c["n"], c["l"], 0.8)
+    h, _ = np.histogram(np.abs(c["n"][surf, 2]), NZ_BINS)
+    return h.astype(float)
+
+
+def _tv(h1, h2):
+    """Total-variation distance ½ Σ |p − q| of two histograms (0 same, 1 disjoint)."""
+    return 0.5 * float(np.abs(h1 / h1.sum() - h2 / h2.sum()).sum())
+
+
+def stats_table(out: str, seeds: int):
+    from biofilm_jax.analysis.sweep import member_row
+
+    table = []
+    hists = {}
+    for scheme, dt in STATS:
+        rows, hs, walls = [], [], []
+        for seed in range(seeds):
+            f = _run_file(out, scheme, dt, seed)
+            if not os.path.exists(f + ".done"):
+                continue
+            info = json.load(open(f + ".done"))
+            if info["rc"] != 0:
+                rows.append(dict(failed=info["error"]))
+                continue
+            rows.append(member_row(f"{scheme}@{dt}", {}, seed, f))
+            hs.append(_nz_histogram(f))
+            walls.append(info["wall_s"])
+        hists[(scheme, dt)] = hs
+        ok = [r for r in rows if "failed" not in r]
+        entry = dict(scheme=scheme, dt=dt, runs=len(ok), failed=[r["failed"] for r in rows if "failed" in r],
+                     wall_s=float(np.median(walls)) if walls else None)
+        for key in ("t_onset_h", "vertical_fraction", "speed_um_per_h"):
+            xs = np.asarray([r[key] for r in ok if r[key] is not None], float)
+            entry[key] = [float(xs.mean()), float(xs.std(ddof=1)) if len(xs) > 1 else None] if len(xs) else None
+        table.append(entry)
+    ref = hists[STATS[0]]
+    for entry in table:
+        hs = hists[(entry["scheme"], entry["dt"])]
+        if hs and ref:
+            entry["tv_pooled_vs_ref"] = _tv(np.sum(hs, 0), np.sum(ref, 0))
+    if len(ref) > 1:  # the noise floor: one seed of the reference against the others
+        floor = [_tv(ref[k], np.sum([h for j, h in enumerate(ref) if j != k], 0)) for k in range(len(ref))]
+        table[0]["tv_seed_vs_rest"] = [float(np.mean(floor)), float(np.std(floor, ddof=1))]
+    return table
+
+
+def report(out: str, seeds: int, figure: str | None) -> None:
+    tpath = os.path.join(out, "trajectories.json")
+    traj = json.load(open(tpath)) if os.path.exists(tpath) else []
+    print("(a) trajectories before the onset, against", REF)
+    print(f"{'scheme':>14} {'dt/s':>6} {'wall/s':>7} {'f-evals':>8} {'rms dr/R':>10} {'max d|nz|':>10}")
+    for r in traj:
+        if "error" in r:
+            print(f"{r['scheme']:>14} {r['dt']:6g}  {r['error'][:80]}")
+        else:
+            print(f"{r['scheme']:>14} {r['dt']:6g} {r['wall_s']:7.2f} {r['force_evals']:8d} {r['rms_dr_R']:10.3g} "
+                  f"{r['max_dnz']:10.3g}")
+    table = stats_table(out, seeds) if os.path.isdir(os.path.join(out, "stats")) else []
+    fmt = lambda v, f: "—" if v is None else (f"{v[0]:{f}} ± {v[1]:{f}}" if v[1] is not None else f"{v[0]:{f}}")  # noqa: E731
+    print("\n(b) statistics of whole runs, mean ± seed s.d.")
+    print(f"{'scheme':>14} {'dt/s':>5} {'runs':>4} {'wall/s':>6} {'onset/h':>14} {'vert. 10 h':>14} "
+          f"{'speed um/h':>14} {'TV P(nz)':>8}")
+    for e in table:
+        print(f"{e['scheme']:>14} {e['dt']:5g} {e['runs']:4d} {e['wall_s'] or 0:6.0f} {fmt(e['t_onset_h'], '.2f'):>14} "
+              f"{fmt(e['vertical_fraction'], '.3f'):>14} {fmt(e['speed_um_per_h'], '.2f'):>14} "
+              f"{e.get('tv_pooled_vs_ref', float('nan')):8.3f}  {e['failed'][:1]}")
+    if table and "tv_seed_vs_rest" in table[0]:
+        print(f"noise floor: TV of one reference seed against the other seeds: "
+              f"{table[0]['tv_seed_vs_rest'][0]:.3f} ± {table[0]['tv_seed_vs_rest'][1]:.3f}")
+    json.dump(dict(trajectories=traj, statistics=table), open(os.path.join(out, "work_precision.json"), "w"), indent=1)
+    if figure:
+        _figure(traj, table, figure)
+
+
+def _figure(traj, table, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 3 if table else 2, figsize=(14 if table else 10, 4.2))
+    for name, mk in (("euler", "s"), ("semi_implicit", "o"), ("extrapolated", "^"), ("adaptive", "D")):
+        rs = sorted([r for r in traj if "error" not in r and r["scheme"].startswith(name)], key=lambda r: r["dt"])
+        if rs:
+            for a, key in ((ax[0], "wall_s"), (ax[1], "force_evals")):
+                a.loglog([r[key] for r in rs], [r["rms_dr_R"] for r in rs], marker=mk, label=name)
+    ax[0].set(xlabel="wall time (s)", ylabel="RMS position error / R", title="(a) before the onset vs reference")
+    ax[1].set(xlabel="force evaluations", ylabel="RMS position error / R")
+    ax[0].legend()
+    if table:
+        labels = [f"{e['scheme'][:5]}\n{e['dt']:g} s" for e in table]
+        for k, (key, lab) in enumerate((("t_onset_h", "onset (h)"), ("vertical_fraction", "vertical at 10 h"))):
+            m = [e[key][0] if e[key] else np.nan for e in table]
+            s = [e[key][1] or 0 if e[key] else 0 for e in table]
+            ax[2].errorbar(np.arange(len(table)) + 0.1 * k, m, yerr=s, fmt="o", capsize=3, label=lab)
+        ax[2].set_xticks(np.arange(len(table)), labels, fontsize=7)
+        ax[2].set(title="(b) whole runs, mean ± seed s.d.")
+        ax[2].legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    print("wrote", path)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("study", choices=["trajectories", "statistics", "report"])
+    ap.add_argument("--out", default="/tmp/work_precision")
+    ap.add_argument("--seeds", type=int, default=4)
+    ap.add_argument("--t-end-h", type=float, default=None, help="default: 3 h (a), 10 h (b)")
+    ap.add_argument("--figure", default=None)
+    args = ap.parse_args(argv)
+    os.makedirs(args.out, exist_ok=True)
+    if args.study == "trajectories":
+        trajectories(args.out, args.t_end_h or 3.0)
+    elif args.study == "statistics":
+        statistics(args.out, args.seeds, args.t_end_h or 10.0)
+    else:
+        report(args.out, args.seeds, args.figure)
+
+
+if __name__ == "__main__":
+    main()
