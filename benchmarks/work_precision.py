@@ -49,6 +49,9 @@ REF = ("extrapolated", 0.0625)
 #: (scheme, dt s) of the statistics study; the first is the reference.
 STATS = [("semi_implicit", 1.0), ("semi_implicit", 2.0), ("semi_implicit", 4.0),
          ("extrapolated", 4.0), ("extrapolated", 8.0), ("euler", 0.5)]
+#: the order the statistics runs are made in (the most needed first: a cut-short study
+#: still has whole seed sets of the default and its neighbours)
+STATS_ORDER = [1, 0, 2, 3, 4, 5]
 EVALS = {"euler": 1, "semi_implicit": 1, "extrapolated": 2}
 NZ_BINS = np.linspace(0.0, 1.0, 21)
 
@@ -114,8 +117,8 @@ def _run_file(out, scheme, dt, seed):
 def statistics(out: str, seeds: int, t_end_h: float) -> None:
     os.makedirs(os.path.join(out, "stats"), exist_ok=True)
     exe = os.path.join(os.path.dirname(sys.executable), "biofilm-jax")
-    for seed in range(seeds):
-        for scheme, dt in STATS:
+    for scheme, dt in [STATS[k] for k in STATS_ORDER]:
+        for seed in range(seeds):
             f = _run_file(out, scheme, dt, seed)
             if os.path.exists(f + ".done"):
                 continue
