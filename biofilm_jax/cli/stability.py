@@ -60,6 +60,10 @@ _COLUMNS = [
 ]
 
 
+#: The longest cylinder a stability row is computed for (μm; the config's bound on ℓ0).
+MAX_LENGTH = 1e3
+
+
 def parse_lengths(text: str) -> list[float]:
     """'0.5,1.0,2' → [0.5, 1.0, 2.0] (μm); raises `ConfigError` with a one-line message."""
     items = [t.strip() for t in str(text).split(",")]
@@ -73,9 +77,9 @@ def parse_lengths(text: str) -> list[float]:
         except ValueError:
             raise ConfigError(f"--lengths: {t!r} is not a number (lengths in μm, "
                               "e.g. 0.5,1.0,2.6)") from None
-        if not (math.isfinite(v) and v > 0):
-            raise ConfigError(f"--lengths: {t!r} is not allowed: lengths must be finite "
-                              "and > 0 μm")
+        if not (math.isfinite(v) and 0 < v <= MAX_LENGTH):
+            raise ConfigError(f"--lengths: {t!r} is not allowed: lengths must be in "
+                              f"(0, {MAX_LENGTH:g}] μm")  # 1e300: NaN thresholds before
         out.append(v)
     return out
 
