@@ -23,7 +23,8 @@ import jax.numpy as jnp
 
 from .safe import safe_div
 
-__all__ = ["closest_parameters", "closest_separation", "segment_distance_vector", "parallel_tolerance"]
+__all__ = ["closest_parameters", "closest_separation", "segment_distance_vector", "parallel_tolerance",
+           "overlap_end_parameters"]
 
 
 def parallel_tolerance(dtype) -> float:
@@ -123,3 +124,26 @@ def segment_distance_vector(r_i, n_i, l_i, r_j, n_j, l_j, closest=None):
     Shapes: r, n (3,), l scalar; returns (3,) (batched: `closest_separation`).
     """
     return closest_separation(r_i, n_i, l_i, r_j, n_j, l_j, closest)[0]
+
+
+def overlap_end_parameters(r_i, n_i, l_i, r_j, n_j, l_j):
+    """Parameters (σ_lo, τ_lo, σ_hi, τ_hi) of the two *ends* of the overlapping stretch.
+
+    The stretch is that of the parallel rule above: σ ∈ [lo, hi], the projection
+    (−D ± |B|)/A of segment j onto segment i's axis clipped to [−1, 1]; at each end
+    τ is the best one for that σ, clipped.  For near-parallel segments the closest
+    point is one of these two ends (or, for a twist, between them), and it jumps
+    from one to the other as the pair passes through parallel (the kink of S6 that
+    `stiffness.contact_kink_sums` handles).  Disjoint projections give lo = hi.
+    One pair per call (vmap for batches); no gradient (like `closest_parameters`).
+    """
+    a = 0.5 * l_i * n_i
+    b = 0.5 * l_j * n_j
+    d0 = r_i - r_j
+    A, B, C, D, F = a @ a, a @ b, b @ b, a @ d0, b @ d0
+    lo = jnp.clip(jnp.maximum(-1.0, safe_div(-D - jnp.abs(B), A)), -1.0, 1.0)
+    hi = jnp.clip(jnp.minimum(1.0, safe_div(-D + jnp.abs(B), A)), -1.0, 1.0)
+    hi = jnp.maximum(hi, lo)
+    tau_lo = jnp.clip(safe_div(B * lo + F, C), -1.0, 1.0)
+    tau_hi = jnp.clip(safe_div(B * hi + F, C), -1.0, 1.0)
+    return tuple(jax.lax.stop_gradient(x) for x in (lo, tau_lo, hi, tau_hi))

@@ -18,7 +18,9 @@ semi-definite approximation of the *diagonal block* of the Hessian of S16:
 * contacts: the Gauss–Newton term φ''(δ) ∇δ ∇δᵀ of each pair energy
   φ(δ) = E0 R^{1/2} δ^{5/2}, with ∇_{r_i}δ = −ê, ∇_{n_i}δ = −s_i ê (ê the unit
   separation, s_i the arc position of the closest point);
-* the curvature of the constraint |n| = 1: +max(n·G, 0) on the tangent plane.
+* the curvature of the constraint |n| = 1: +max(n·G, 0) on the tangent plane;
+* the kink of near-parallel contacts (`contact_kink_sums`): a secant stiffness
+  φ'(δ) g gᵀ/|h| on the n–n block, without which vertical neighbours chatter.
 
 D only sets the stability of the step: the forces on the right-hand side are
 the exact ``jax.grad`` forces, so the scheme is consistent (first order) for
@@ -33,12 +35,17 @@ import jax
 import jax.numpy as jnp
 
 from .energy import gather_pairs
-from .geometry import closest_separation
+from .geometry import closest_separation, overlap_end_parameters
 from .safe import safe_div, safe_sqrt
 from .surface import surface_energy
 
 __all__ = ["surface_hessian_zn", "surface_forces_and_hessian", "contact_gn_blocks", "contact_gn_sums",
-           "packed_stiffness", "psd_2x2"]
+           "contact_kink_sums", "kink_weights", "packed_stiffness", "psd_2x2"]
+
+#: sin² of the angle between two cells beyond which no kink stiffness is added (30°).
+KINK_WINDOW_SIN2 = 0.25
+#: Floor of |h| (in units of R) in the kink's secant stiffness φ'(δ) g gᵀ/|h|.
+KINK_FLOOR_R = 1e-3
 
 
 def psd_2x2(a, b, c):
@@ -123,8 +130,9 @@ def _gn_weights(r, n, l, alive, params, pairs, closest):
     return ic, jc, w, e, si, sj
 
 
-def contact_gn_blocks(r, n, l, alive, params, pairs, closest=None):
-    """Σ_j φ''(δ_ij) u_i u_iᵀ per cell, u_i = (ê, s_i ê) (Gauss–Newton of S6).
+def contact_gn_blocks(r, n, l, alive, params, pairs, closest=None, kink=False):
+    """Σ_j φ''(δ_ij) u_i u_iᵀ per cell, u_i = (ê, s_i ê) (Gauss–Newton of S6), plus
+    (``kink``) the near-parallel kink term of `contact_kink_sums` on the n–n block.
 
     Args:
       r, n: (N, 3); l: (N,); alive: (N,); pairs: (2, M) as in `energy`;
@@ -133,7 +141,7 @@ def contact_gn_blocks(r, n, l, alive, params, pairs, closest=None):
     Returns:
       (N, 6, 6) PSD blocks in the coordinates (r, n), pN/μm etc.
     """
-    S = contact_gn_sums(r, n, l, alive, params, pairs, closest)
+    S = contact_gn_sums(r, n, l, alive, params, pairs, closest, kink)
     blocks = [[_sym3(S[:, a]) for a in (0, 1)], [_sym3(S[:, 1]), _sym3(S[:, 2])]]
     return jnp.concatenate([jnp.concatenate(row, -1) for row in blocks], -2)
 
@@ -172,10 +180,12 @@ def packed_stiffness(S, surface, kappa):
     return D
 
 
-def contact_gn_sums(r, n, l, alive, params, pairs, closest=None):
-    """The Gauss–Newton blocks of `contact_gn_blocks` (S6) in packed form, (N, 3, 6).
+def contact_gn_sums(r, n, l, alive, params, pairs, closest=None, kink=False):
+    """The contact blocks of `contact_gn_blocks` (S6) in packed form, (N, 3, 6).
 
-    Args as in `contact_gn_blocks`; S_k in pN/μm · μm^k.
+    Args as in `contact_gn_blocks`; S_k in pN/μm · μm^k.  With ``kink`` (the
+    stepper's default) the near-parallel kink term of `contact_kink_sums` is added
+    to S_2 (the n–n block).
 
     Since u_i u_iᵀ = [[êêᵀ, s_i êêᵀ], [s_i êêᵀ, s_i² êêᵀ]], the 6×6 block of
     cell i is fixed by S_k = Σ_j φ''(δ_ij) s_i^k êêᵀ, k = 0, 1, 2 (the rr, rn
@@ -192,4 +202,83 @@ def contact_gn_sums(r, n, l, alive, params, pairs, closest=None):
 
     out = jnp.zeros((N, 3, 6), r.dtype)
     out = out.at[ic].add(moments(si))
-    return out.at[jc].add(moments(sj))
+    out = out.at[jc].add(moments(sj))
+    if kink:
+        out = out.at[:, 2].add(contact_kink_sums(r, n, l, alive, params, pairs))
+    return out
+
+
+
+def kink_weights(r, n, l, alive, params, pairs):
+    """Per pair: ends (i, j) (M,), weight w (M,) pN/μm, and g_i, g_j (M, 3) μm of the kink term.
+
+    The two ends of the overlapping stretch (`geometry.overlap_end_parameters`,
+    "lo" and "hi") give the overlaps δ_lo, δ_hi and h = δ_lo − δ_hi = d_hi − d_lo;
+    g_i = ∂h/∂n_i = s_hi ê_hi − s_lo ê_lo and g_j = ∂h/∂n_j = −(t_hi ê_hi − t_lo ê_lo)
+    at fixed end parameters (ê the unit separation, s, t the arc positions, as in
+    `_gn_weights`); w = φ'(δ) τ(θ)/max(|h|, `KINK_FLOOR_R`·R) with φ'(δ) =
+    (5/2) E0 R^{1/2} δ^{3/2} (minus the adhesion Σ_cc πR, clipped at 0) at
+    δ = 2R − min(d_lo, d_hi), and τ(θ) = (1 − sin²θ/`KINK_WINDOW_SIN2`)₊² a taper
+    in the angle θ between the cells (crossing cells have no such kink).
+    """
+    valid, (ic, jc), (ri, ni, li, rj, nj, lj) = gather_pairs(r, n, l, alive, pairs)
+    lo_s, lo_t, hi_s, hi_t = jax.vmap(overlap_end_parameters)(ri, ni, li, rj, nj, lj)
+
+    def end(sig, tau):
+        dv, si, sj = closest_separation(ri, ni, li, rj, nj, lj, (sig, tau))
+        dist = jnp.sqrt(jnp.maximum(jnp.sum(dv * dv, -1), 1e-30))
+        return dist, dv / dist[:, None], si, sj
+
+    d_lo, e_lo, si_lo, sj_lo = end(lo_s, lo_t)
+    d_hi, e_hi, si_hi, sj_hi = end(hi_s, hi_t)
+    h = d_hi - d_lo
+    g_i = si_hi[:, None] * e_hi - si_lo[:, None] * e_lo
+    g_j = -(sj_hi[:, None] * e_hi - sj_lo[:, None] * e_lo)
+    delta = jnp.maximum(2.0 * params.R - jnp.minimum(d_lo, d_hi), 0.0)
+    slope = 2.5 * params.E0 * jnp.sqrt(params.R) * delta * safe_sqrt(delta)  # φ'(δ)
+    if params.Sigma0_cc is not None:
+        slope = jnp.where(delta > 0, jnp.maximum(slope - params.Sigma0_cc * jnp.pi * params.R, 0.0), 0.0)
+    sin2 = 1.0 - jnp.sum(ni * nj, -1) ** 2
+    taper = jnp.square(jnp.clip(1.0 - sin2 / KINK_WINDOW_SIN2, 0.0, 1.0))
+    w = slope * taper / jnp.maximum(jnp.abs(h), KINK_FLOOR_R * params.R)
+    return ic, jc, jnp.where(valid, w, 0.0), g_i, g_j
+
+
+def contact_kink_sums(r, n, l, alive, params, pairs):
+    """Secant stiffness of the near-parallel kink of S6 on the n–n block, packed (N, 6).
+
+    Why.  For two nearly parallel overlapping cells the closest point of S6 is
+    one end of their overlapping stretch, and it jumps to the other end as the
+    pair passes through parallel.  Near there d = min(d_lo, d_hi), so
+    E = φ(max(δ_lo, δ_hi)) = φ(δ̄) + (φ'/2)|h| + O(h²) with h = δ_lo − δ_hi
+    smooth: a V in h, continuous but with a gradient that jumps by φ'(δ) ∇h
+    (Danskin), e.g. for a scissor tilt x of cell i in the plane of the pair
+    h ≈ ℓ x and the torque jumps by φ'ℓ: constant, whatever the step.  The
+    Gauss–Newton term φ''∇δ∇δᵀ sees none of this; a step of dt = 2 s overshoots
+    the kink and the pair flips its tilt every step (period-2 chatter).
+
+    The term.  The quadratic q(h) = (φ'/2)(h² + h0²)/(2|h0|) touches (φ'/2)|h| at
+    h = ±h0 and lies above it (majorant of the V, as in iteratively reweighted
+    least squares): its curvature in q_i is (φ'/2) g_i g_iᵀ/|h|.  Block Jacobi
+    (one cell's block at a time, its neighbour held) moves both cells of the pair
+    toward the kink; twice that curvature, φ' g_i g_iᵀ/|h|, bounds the joint
+    curvature (2 diag(g_i g_iᵀ, g_j g_jᵀ) ⪰ (g_i; g_j)(g_i; g_j)ᵀ), so the step is a
+    majorize–minimize step: it lands at most on the kink (for the scissor x: each
+    cell moves x/2) and never across it; the sliding mode of continuous time
+    (the pair held parallel) is what it converges to.  Only D changes: the forces
+    stay the exact ``jax.grad`` of S6, so the scheme's consistency is unchanged, and
+    with |h| floored (`KINK_FLOOR_R`) D is bounded, so M/dt dominates as dt → 0.
+    Weights and g: `kink_weights`.  The r-parts ∂h/∂r = ê_lo − ê_hi (≈ 0 for
+    near-parallel cells) are left out (D stays PSD and packed).
+
+    Args as in `contact_gn_sums` (no ``closest``: the ends are found here).
+    Returns (N, 6) entries (xx, xy, xz, yy, yz, zz) of Σ w g gᵀ, pN·μm.
+    """
+    N = r.shape[0]
+    ic, jc, w, g_i, g_j = kink_weights(r, n, l, alive, params, pairs)
+
+    def outer(g):
+        return w[:, None] * jnp.stack([g[:, a] * g[:, b] for a, b in _SYM], -1)
+
+    out = jnp.zeros((N, 6), r.dtype)
+    return out.at[ic].add(outer(g_i)).at[jc].add(outer(g_j))
