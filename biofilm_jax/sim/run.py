@@ -25,6 +25,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import os
 import re
 import signal
 import threading
@@ -38,6 +39,7 @@ from ..errors import NonFiniteStateError, RunFileError, Status, StepTooLargeErro
 from ..physics.growth import alpha_for_ids
 from ..physics.surface import is_vertical, touches_surface
 from . import checkpoint
+from .ahead import CompileAhead
 from .colony import MAX_MOVE, StepOptions, empty_events, new_carry, run_chunk
 from .integrate import first_nonfinite
 from .neighbors import NeighborGrid, contact_cutoff
@@ -150,6 +152,9 @@ class Run:
         self.grid = None            # `neighbors.NeighborGrid`, built by `regrid`
         self.centre = None          # the colony's origin, fixed for the whole run
         self.nbrs = self.origin = self.park = None  # the jax-md list and its layout (device)
+        # the next capacity's chunk compiled in the background (`compile_ahead`); off with
+        # BIOFILM_JAX_COMPILE_AHEAD=0
+        self.ahead = CompileAhead() if os.environ.get("BIOFILM_JAX_COMPILE_AHEAD", "1") != "0" else None
 
     # --- the first carry -------------------------------------------------------
     def founder_capacity(self) -> int:
@@ -205,11 +210,36 @@ class Run:
         self.park = jnp.asarray(self.grid.park, self.dtype)
 
     # --- chunks --------------------------------------------------------------------
+    def _chunk_call(self, carry, nbrs, origin, park, n_steps: int):
+        """The (arguments, static arguments) of `colony.run_chunk` for this run."""
+        args = (carry, nbrs, origin, park, jnp.asarray(self.skin, self.dtype), self.params,
+                jnp.asarray(self.dt, self.dtype), self.key)
+        return args, dict(n_steps=n_steps, opts=self.opts, contact_size=self.contacts_per_slot * carry.cells.capacity)
+
     def chunk(self, carry, n_steps: int):
-        """(carry, pairs) after n_steps steps at the current buffer sizes (no checks)."""
-        return run_chunk(carry, self.nbrs, self.origin, self.park, jnp.asarray(self.skin, self.dtype),
-                         self.params, jnp.asarray(self.dt, self.dtype), self.key, n_steps, self.opts,
-                         self.contacts_per_slot * carry.cells.capacity)
+        """(carry, pairs) after n_steps steps at the current buffer sizes (no checks); by
+        the executable `compile_ahead` made for this signature, if there is one."""
+        args, static = self._chunk_call(carry, self.nbrs, self.origin, self.park, n_steps)
+        compiled = self.ahead.get(args, static) if self.ahead is not None and self.ahead.started else None
+        return compiled(*args) if compiled is not None else run_chunk(*args, **static)
+
+    def compile_ahead(self, carry) -> None:
+        """Start compiling, in the background (`ahead.CompileAhead`), the chunk at the
+        capacity the run grows to next, with the buffer sizes and grid it will have then
+        — if the colony may outgrow its capacity before t_end (N e^{⟨α⟩ t_left} > capacity)."""
+        c = carry.cells
+        n_alive = int(np.sum(np.asarray(c.alive)))
+        t_left = float(self.cfg.run.t_end) - float(carry.t)
+        if self.ahead is None or n_alive * math.exp(min(50.0, float(self.cfg.params.alpha_mean) * t_left)) <= c.capacity:
+            return
+        cap = _grown_capacity(c.capacity, 0, self.small_growth)
+        nxt = dataclasses.replace(self.chunk_start(carry), cells=c.with_capacity(cap),
+                                  events=empty_events(max(carry.events.div_t.shape[0], cap), self.dtype))
+        grid = NeighborGrid.build(np.asarray(c.r)[np.asarray(c.alive), :2], cap, self.cutoff, JAXMD_SKIN,
+                                  centre=self.centre)
+        nbrs = grid.empty_list(cap, self.cell_capacity, self.pairs_per_slot * cap, self.dtype)
+        self.ahead.start(run_chunk, *self._chunk_call(nxt, nbrs, jnp.asarray(grid.origin, self.dtype),
+                                                      jnp.asarray(grid.park, self.dtype), self.steps_per_frame))
 
     def steps_left(self, carry) -> int:
         """Steps of the next chunk: one frame interval, or what is left of t_end."""
@@ -463,6 +493,7 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
     else:
         arrays, attrs, frame0, writer = resume_from
         carry = run.restore(arrays, attrs)
+    run.compile_ahead(carry)
     cells = checkpoint.cells_dict(carry.cells)
     bar = _Progress(cfg, frame0 * run.frame_dt, float(carry.t), progress)
     failing = True
@@ -471,7 +502,10 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
             k = run.steps_left(carry)
             if k <= 0:
                 break
+            capacity = carry.cells.capacity
             carry = run.advance(carry, k)
+            if carry.cells.capacity != capacity:
+                run.compile_ahead(carry)
             cells = checkpoint.cells_dict(carry.cells)
             if writer:
                 every = cfg.run.checkpoint_every
