@@ -57,7 +57,7 @@ from .peeling import b3
 from .search import bisect
 
 __all__ = ["LINE_FIELDS", "LINE_BLOCKS", "line_state", "line_pairs", "line_energy",
-           "contact_spacing", "line_equilibrium", "line_hessian", "block_lowest", "lowest_at",
+           "contact_spacing", "line_equilibrium", "line_derivatives", "line_hessian", "block_lowest", "lowest_at",
            "critical_force",
            "participation_ratio", "mode_number", "closed_thresholds", "line_scan",
            "euler_rod_hessian", "euler_critical_force", "euler_closed"]
@@ -129,7 +129,8 @@ def contact_spacing(l, params, F):
 
 
 def line_equilibrium(M: int, l, params, F, capacity: int | None = None):
-    """Equilibrium q (C, 5) of M cells under the pistons' force F (pN), C ≥ M padded.
+    """Equilibrium q (C, 5) of M cells under the pistons' force F (pN), padded to
+    C ≥ M cells (default the next power of two ≥ 8: one compiled Hessian for all M ≤ C).
 
     Force balance: every contact carries F (the pistons push each end with F and the
     contacts are horizontal), so the centres are evenly spaced at `contact_spacing`
@@ -137,7 +138,7 @@ def line_equilibrium(M: int, l, params, F, capacity: int | None = None):
     The residual |∇E| of the full energy there is returned by `line_hessian`
     (the tests require it to vanish).  Padding cells sit far away, dead.
     """
-    C = int(capacity or M)
+    C = int(capacity or _capacity(M))
     l = jnp.asarray(l, params.R.dtype)
     a = contact_spacing(l, params, F)
     i = jnp.arange(C)
@@ -154,14 +155,20 @@ def _derivatives(q, l, params, F, m):
     return g, H.reshape(5 * C, 5 * C)
 
 
-def line_hessian(q, l, params, F, M: int | None = None):
-    """Hessian of `line_energy` at q (pN/μm), numpy (5M, 5M), cell-major (cell 0: x, y,
-    z, u_θ, u_φ; cell 1: ...), and the residual |∇E| (pN) there.  M ≤ C live cells."""
+def line_derivatives(q, l, params, F, M: int | None = None):
+    """Gradient (M, 5) (pN) and Hessian (5M, 5M) (pN/μm) of `line_energy` at q (C, 5),
+    numpy, cell-major (cell 0: x, y, z, u_θ, u_φ; cell 1: ...); M ≤ C live cells."""
     M = q.shape[0] if M is None else int(M)
     l = jnp.asarray(l, params.R.dtype)
     g, H = _derivatives(q, l, params, jnp.asarray(F, l.dtype), M)
-    H = np.asarray(H)[: 5 * M, : 5 * M]
-    return 0.5 * (H + H.T), float(np.linalg.norm(np.asarray(g)[:M]))
+    return np.asarray(g)[:M], np.asarray(H)[: 5 * M, : 5 * M]
+
+
+def line_hessian(q, l, params, F, M: int | None = None):
+    """Hessian of `line_energy` at q (pN/μm), numpy (5M, 5M), symmetrised, and the
+    residual |∇E| (pN) there (`line_derivatives`)."""
+    g, H = line_derivatives(q, l, params, F, M)
+    return 0.5 * (H + H.T), float(np.linalg.norm(g))
 
 
 def _block_index(M, block):
@@ -209,7 +216,7 @@ def _capacity(M):
 def lowest_at(M: int, block: str, l, params, F) -> dict:
     """The line's equilibrium under F (pN) and the lowest eigenpair of a block there:
     dict ``lam`` (pN/μm), ``mode`` (M, len(block)), ``q`` (M, 5) μm, ``residual`` (pN)."""
-    q = line_equilibrium(M, l, params, F, _capacity(M))
+    q = line_equilibrium(M, l, params, F)
     H, res = line_hessian(q, l, params, F, M)
     lam, vec = block_lowest(H, M, block)
     return dict(lam=lam, mode=vec, q=np.asarray(q)[:M], residual=res)
@@ -326,10 +333,13 @@ def _rod_energy(h, kappa, a, F):
     return 0.5 * kappa * jnp.sum(d2 * d2) / a**3 - 0.5 * F * jnp.sum(d1 * d1) / a
 
 
+_rod_hessian = jax.jit(jax.hessian(_rod_energy))
+
+
 def euler_rod_hessian(M: int, kappa, a, F):
     """Hessian (M, M) pN/μm of the discrete S18 rod (M interior nodes of spacing a μm,
     bending rigidity κ pN·μm², load F pN), by ``jax.hessian``."""
-    return jax.hessian(_rod_energy)(jnp.zeros(M), kappa, a, F)
+    return _rod_hessian(jnp.zeros(M), kappa, a, F)
 
 
 def euler_critical_force(M: int, kappa, a, rtol: float = 1e-12) -> dict:
