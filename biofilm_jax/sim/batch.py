@@ -141,6 +141,11 @@ def check_compatible(cfgs: list) -> None:
                                   f"{getattr(first.run, f.name)!r} (a batch shares its run settings)")
         if c.init != first.init:
             raise ConfigError(f"member {k}: [init] differs from member 0's (a batch shares its founders)")
+        for f in dataclasses.fields(first.params):  # the stacked parameters need one pytree structure
+            if (getattr(c.params, f.name) is None) != (getattr(first.params, f.name) is None):
+                given = k if getattr(first.params, f.name) is None else 0
+                raise ConfigError(f"params.{f.name} is given for member {given} only: in a batch an optional "
+                                  "parameter is given for every member or for none")
 
 
 class Batch(Run):

@@ -227,3 +227,18 @@ def test_grid_expansion():
     assert [float(m.cfg.params.l0) for m in ms] == [0.5, 0.5, 1.0, 1.0]
     with pytest.raises(ConfigError, match="--seeds"):
         sweep_members(None, {}, 0)
+
+
+def test_an_optional_parameter_given_for_some_members_only_is_one_line():
+    """Members stack into one parameter pytree: an optional constant (params.OPTIONAL)
+    given for one member and not another is refused with one line naming it."""
+    import dataclasses
+
+    from biofilm_jax.config import load_config
+    from biofilm_jax.sim.batch import check_compatible
+
+    cfg = load_config("configs/small.toml")
+    other = dataclasses.replace(cfg, params=cfg.params.replace(Sigma0_sph=0.5 * cfg.params.Sigma0))
+    with pytest.raises(ConfigError, match=r"params\.Sigma0_sph is given for member 1 only"):
+        check_compatible([cfg, other])
+    check_compatible([other, dataclasses.replace(other)])  # given for both: fine
