@@ -15,7 +15,7 @@ import sys
 from ..errors import BiofilmError
 
 #: The command groups, in the order of ``--help``.
-GROUPS = ("run", "bench", "stability", "continuum", "render", "analyze", "view", "sweep", "fit")
+GROUPS = ("run", "bench", "stability", "continuum", "render", "analyze", "view", "sweep", "fit", "modes")
 
 
 def build_parser() -> argparse.ArgumentParser:
