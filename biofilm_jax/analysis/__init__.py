@@ -9,6 +9,8 @@ only for the contact forces).  Units: μm, pN, s.
   events       tracks by id and reorientation events (Supplementary Figs. 5, 6)
   correlations pair separations, the rotated-copies null model, t_f, avalanches
                (Supplementary Figs. 8, 9)
+  modes        softest modes of a frame's Hessian (Lanczos on HVPs) and the ranks of
+               reorienting cells in them (docs/modes.md)
   run          a whole run file: `analyze_run` → `RunAnalysis`
   synthetic    frames and run files with known answers (the tests' data)
 
@@ -60,6 +62,18 @@ from .frame import (
     vertical_cells,
     vertical_kymograph,
 )
+from .modes import (
+    MODE_DOFS,
+    RANKINGS,
+    dense_hessian,
+    event_mode_ranks,
+    frame_problem,
+    hessian_vector_product,
+    lanczos_lowest,
+    mode_weights,
+    rank_summary,
+    softest_modes,
+)
 from .run import RunAnalysis, analyze_run, open_run, params_from_config
 
 __all__ = [
@@ -77,6 +91,9 @@ __all__ = [
     "N_NULL_COPIES", "pair_separations", "null_pair_separations", "joint_radial_distribution",
     "facilitation_time", "avalanches", "null_avalanche_sizes", "exponential_scale",
     "avalanche_analysis",
+    # modes
+    "MODE_DOFS", "RANKINGS", "frame_problem", "hessian_vector_product", "dense_hessian",
+    "lanczos_lowest", "mode_weights", "softest_modes", "event_mode_ranks", "rank_summary",
     # run
     "open_run", "params_from_config", "RunAnalysis", "analyze_run",
 ]

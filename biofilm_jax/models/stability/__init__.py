@@ -21,6 +21,8 @@ Modules (everything public is re-exported here):
             (`threshold_table`) and report rows (`stability_rows`)
   dynamics  the thresholds checked in the simulator's dynamics (S17)
   search    the bisection and first-maximum searches the models share
+  line      a compressed line of M cells (S18–S22): F_c, mode number, participation
+            ratio of the critical mode, the hinge closed forms, the S18 rod (docs/modes.md)
 """
 
 from .cell import cell_state, equilibrium_height, rest_height, surface_energy_zt
@@ -37,6 +39,21 @@ from .closed import (
     tau_t_S42,
 )
 from .dynamics import simulate_piston, simulate_torque
+from .line import (
+    LINE_BLOCKS,
+    block_lowest,
+    closed_thresholds,
+    critical_force,
+    euler_closed,
+    euler_critical_force,
+    line_derivatives,
+    line_energy,
+    line_equilibrium,
+    line_hessian,
+    line_scan,
+    mode_number,
+    participation_ratio,
+)
 from .peeling import (
     b3,
     equilibrium_angle,
@@ -105,4 +122,18 @@ __all__ = [
     # dynamics in the simulator
     "simulate_piston",
     "simulate_torque",
+    # a compressed line of cells, S18–S22 (docs/modes.md)
+    "LINE_BLOCKS",
+    "line_energy",
+    "line_equilibrium",
+    "line_derivatives",
+    "line_hessian",
+    "block_lowest",
+    "critical_force",
+    "closed_thresholds",
+    "line_scan",
+    "mode_number",
+    "participation_ratio",
+    "euler_critical_force",
+    "euler_closed",
 ]
