@@ -24,9 +24,8 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 MS = (1, 2, 4, 8, 16, 32, 64)
-SETTINGS = [("out", 30.0, "t_r", 0.25), ("all", 30.0, "t_r", 0.25), ("out", 30.0, "t_r", 0.05),
-            ("out", 30.0, "t_cross", 0.25), ("out", 120.0, "t_cross", 0.05),
-            ("out", 300.0, "t_cross", 0.05)]
+SETTINGS = [("out", 30.0, "t_r", 0.25), ("out", 30.0, "t_r", 0.05), ("out", 30.0, "t_cross", 0.25),
+            ("all", 30.0, "t_r", 0.25), ("out", 300.0, "t_cross", 0.05)]
 
 
 def line(out):
@@ -38,12 +37,11 @@ def line(out):
     res = {}
     for l in (1.0, 2.0, 3.0):
         t0 = time.time()
-        rows = L.line_scan(MS, l, p)
+        rows = L.line_scan(MS, l, p, L.LINE_BLOCKS if l == 2.0 else ("zt", "t", "z"))
         closed = {M: L.closed_thresholds(M, l, p) for M in MS}
         res[str(l)] = dict(rows=rows, closed={str(k): v for k, v in closed.items()},
                            wall_s=time.time() - t0)
         print(f"l = {l}: {time.time() - t0:.1f} s")
-    kappa_a = None
     rows2 = res["2.0"]["rows"]
     F8 = next(r["F_c"] for r in rows2 if r["M"] == 8 and r["block"] == "zt")
     a = 2.0 + 1.6
@@ -54,7 +52,6 @@ def line(out):
     res["shapes_M32_l2"] = shapes
     (out / "line.json").write_text(json.dumps(res, indent=1))
     plot_line_study(res, "docs/modes_line.png")
-    del kappa_a
 
 
 def colony(out, path, max_frames):
