@@ -229,12 +229,16 @@ def _lanczos_fn(dofs: str, n_iter: int, method: str = "fd"):
         def body(j, st):
             V, a, b = st
             w = hvp(V[j].reshape(shape), prob, params).reshape(-1)
+            scale = jnp.linalg.norm(w)
             a = a.at[j].set(V[j] @ w)
             for _ in range(2):  # full reorthogonalisation, twice (classical Gram–Schmidt)
                 w = w - V.T @ (V @ w)
             beta = jnp.linalg.norm(w)
+            # breakdown (the Krylov space is invariant: all live dofs spanned): stop with zeros
+            done = beta <= 1e-10 * scale
+            beta = jnp.where(done, 0.0, beta)
             b = b.at[j].set(beta)
-            V = V.at[j + 1].set(jnp.where(beta > 1e-300, w / jnp.maximum(beta, 1e-300), 0.0))
+            V = V.at[j + 1].set(jnp.where(done, 0.0, w / jnp.where(done, 1.0, beta)))
             return V, a, b
 
         a0 = jnp.zeros(n_iter, v0.dtype)
@@ -247,26 +251,30 @@ def lanczos_lowest(prob, params, n_modes: int = 4, n_iter: int = 200, seed: int 
                    method: str = "fd") -> dict:
     """Lowest eigenpairs of the projected Hessian of a `frame_problem` by Lanczos on HVPs.
 
-    n_iter Lanczos steps (capped at the number of live dofs minus the zero modes) with
-    full reorthogonalisation from a random live start vector; the Ritz pairs of the
-    tridiagonal matrix T (numpy eigh).  Returns dict ``eigenvalues`` (n_modes,) pN/μm
+    n_iter Lanczos steps with full reorthogonalisation from a random live start vector
+    (stopping with zeros at a breakdown, when the live dofs are all spanned); the Ritz
+    pairs of the tridiagonal matrix T (numpy eigh), without the spurious zero block.  Returns dict ``eigenvalues`` (n_modes,) pN/μm
     ascending, ``modes`` (n_modes, N, d) unit vectors (μm/μm), ``residuals`` (n_modes,)
-    |H v − λ v| = β_m |s_m| (pN/μm), ``n_iter``.
+    |H v − λ v| = β_m |s_m| (pN/μm), ``n_iter`` the steps used.
     """
     dev, p = _device_problem(prob, params)
     C, d = prob["mask"].shape
     N = prob["N"]
-    m = int(min(n_iter, N * d - prob["zero"].shape[0]))
+    m = int(n_iter)  # fixed (one compiled program per size); past breakdown T is zero
     rng = np.random.default_rng(seed)
     v0 = rng.standard_normal((C, d)) * prob["mask"]
     v0 -= np.einsum("k,kcd->cd", np.einsum("kcd,cd->k", prob["zero"], v0), prob["zero"])
     V, a, b = (np.asarray(x) for x in _lanczos_fn(prob["dofs"], m, method)(v0, dev, p))
     T = np.diag(a) + np.diag(b[:-1], 1) + np.diag(b[:-1], -1)
     w, S = np.linalg.eigh(T)
-    k = min(n_modes, m)
-    vecs = (S[:, :k].T @ V[:m]).reshape(k, C, d)[:, :N]
+    Y = S.T @ V[:m]  # Ritz vectors; those of the zero block past a breakdown vanish
+    real = np.nonzero(np.linalg.norm(Y, axis=1) > 0.5)[0][:n_modes]
+    k = len(real)
+    vecs = Y[real].reshape(k, C, d)[:, :N]
     vecs /= np.linalg.norm(vecs.reshape(k, -1), axis=1)[:, None, None]
-    return dict(eigenvalues=w[:k], modes=vecs, residuals=np.abs(b[m - 1] * S[m - 1, :k]), n_iter=m)
+    n_used = int(np.argmax(b == 0)) + 1 if np.any(b == 0) else m
+    return dict(eigenvalues=w[real], modes=vecs, residuals=np.abs(b[m - 1] * S[m - 1, real]),
+                n_iter=n_used)
 
 
 def mode_weights(modes, n_use: int | None = None):

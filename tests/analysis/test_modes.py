@@ -86,6 +86,17 @@ def project(H, N, d, dofs):
     return Q.T @ H @ Q
 
 
+def test_lanczos_matches_dense_eigh(p):
+    """Lanczos (32 steps ≥ the 24 live dofs: exact) gives the low end of numpy eigh of the
+    dense matrix of the same products, on a 12-cell compressed block."""
+    prob = Mo.frame_problem(packed_frame(), p, "out")
+    w = np.linalg.eigvalsh(Mo.dense_hessian(prob, p))
+    out = Mo.lanczos_lowest(prob, p, n_modes=4, n_iter=32)
+    assert np.allclose(out["eigenvalues"], w[:4], rtol=1e-8, atol=1e-8 * np.abs(w).max())
+    assert out["n_iter"] == 24 and np.all(out["residuals"] < 1e-8 * np.abs(w).max())
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("dofs", ["out", "all"])
 def test_lanczos_and_dense_against_jax_hessian(p, dofs):
     """Lanczos run to the full dimension gives the oracle's spectrum (low end); the
@@ -101,12 +112,13 @@ def test_lanczos_and_dense_against_jax_hessian(p, dofs):
     Hp = project(H, N, d, dofs)
     w = np.linalg.eigvalsh(Hp)
     prob = Mo.frame_problem(fr, p, dofs)
-    out = Mo.lanczos_lowest(prob, p, n_modes=4, n_iter=400, method="ad")
+    out = Mo.lanczos_lowest(prob, p, n_modes=4, n_iter=32 if dofs == "out" else 64, method="ad")
     assert np.allclose(out["eigenvalues"], w[:4], rtol=1e-8, atol=1e-8 * np.abs(w).max())
     if dofs == "out":
         assert np.allclose(Mo.dense_hessian(prob, p, "ad"), H, rtol=1e-9, atol=1e-9 * np.abs(H).max())
 
 
+@pytest.mark.slow
 def test_hvp_against_finite_differences(p):
     """"fd" products = (∇E(εv) − ∇E(−εv))/2ε of the oracle's gradient at another step
     (ε = 1e-7 μm against the module's 1e-6 μm per max|v|): both O(ε²) accurate."""
@@ -144,6 +156,7 @@ def test_crossing_cells_fd_is_the_hessian_and_ad_is_not(p):
     assert ad[1, 0] == pytest.approx(-stiff, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_truncated_lanczos_obeys_the_residual_bound(p):
     """With fewer steps than dofs, each returned Ritz value lies within its residual of
     an eigenvalue of the dense matrix (and the softest is converged to 1e-6 relative)."""
@@ -161,7 +174,7 @@ def test_one_flat_cell_at_rest(p):
     l = 2.0
     z0 = float(p.R - p.delta0)
     fr = dict(cells([[0.0, 0.0, z0]], [[1.0, 0.0, 0.0]], [l], [7]), t=0.0)
-    out = Mo.softest_modes(fr, p, dofs="out", n_modes=2, n_iter=10)
+    out = Mo.softest_modes(fr, p, dofs="out", n_modes=2, n_iter=32)
     R, E, S0 = (float(x) for x in (p.R, p.E_surface, p.Sigma0))
     expect = sorted([3 * E * l, float(st.b3_S40(l, R, E, S0)) * (2 / l) ** 2])
     assert np.allclose(out["eigenvalues"], expect, rtol=1e-6)
@@ -179,7 +192,7 @@ def test_planted_event_ranks_first(p):
     n = [[1.0, 0.0, 0.0]] * 8
     frames = [dict(cells(r, n, ls, list(range(20, 28))), t=t) for t in (0.0, 30.0)]
     events = {"id": np.array([25]), "t_r": np.array([30.0]), "t_cross": np.array([60.0])}
-    rk = Mo.event_mode_ranks(frames, events, p, lag_s=30.0, dofs="out", n_modes=1, n_iter=16)
+    rk = Mo.event_mode_ranks(frames, events, p, lag_s=30.0, dofs="out", n_modes=1, n_iter=32)
     assert rk["k"].tolist() == [0] and rk["rank_mode1"].tolist() == [1.0]
     assert rk["lam"][0, 0] < 0 and rk["n_cand"].tolist() == [8]
     s = Mo.rank_summary(rk)

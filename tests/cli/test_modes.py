@@ -33,7 +33,7 @@ def run_file(tmp_path_factory):
 
 def test_frame_json(capsys, run_file):
     path, p = run_file
-    assert cli_main(["modes", path, "--frame", "0", "--n-modes", "1", "--n-iter", "16", "--json"]) == 0
+    assert cli_main(["modes", path, "--frame", "0", "--n-modes", "1", "--n-iter", "32", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     R, E, S0 = (float(x) for x in (p.R, p.E_surface, p.Sigma0))
     assert out["eigenvalues"][0] == pytest.approx(float(st.b3_S40(0.4, R, E, S0)) * (2 / 0.4) ** 2, rel=1e-6)
@@ -43,7 +43,7 @@ def test_frame_json(capsys, run_file):
 def test_events_on_a_planted_event(capsys, tmp_path):
     frames, times, _, _ = planted_event_frames(dt=30.0)
     path = write_run(tmp_path / "ev.h5", frames, times=times)
-    assert cli_main(["modes", path, "--events", "--n-iter", "20", "--json"]) == 0
+    assert cli_main(["modes", path, "--events", "--n-iter", "32", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["n_events_run"] == 1 and out["n_events"] == 1
     assert 0 < out["modes"]["mean_pct"] < 1
