@@ -524,7 +524,9 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
 
 
 def resume(path, *, progress=True, t_end=None):
-    """Continue an interrupted run from its last checkpoint (same file).
+    """Continue an interrupted run from its last checkpoint (same file); a run killed
+    before its first checkpoint is started again from its stored config (a run is
+    deterministic, so this is the same run).
 
     Args:
       path: the run file.
@@ -534,10 +536,15 @@ def resume(path, *, progress=True, t_end=None):
     from ..io import RunFile, RunWriter
 
     rf = RunFile(path)
-    arrays, attrs = rf.checkpoint()
-    cfg = config_from_dict(rf.config)
+    try:
+        cfg = config_from_dict(rf.config)
+    except (KeyError, TypeError, ValueError) as e:
+        raise RunFileError(f"{path}: its stored config is not a run's config ({type(e).__name__}: {e})") from None
     if t_end is not None:
         cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, t_end=float(t_end)))
+    if not rf.has_checkpoint:  # killed before its first checkpoint: start it again (the same run)
+        return simulate(cfg, path, progress=progress)
+    arrays, attrs = rf.checkpoint()
     writer = RunWriter(path, mode="a")
     frame = int(attrs["frame"])
     writer.truncate(frame, float(attrs["t"]))

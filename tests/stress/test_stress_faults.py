@@ -159,3 +159,19 @@ def test_killed_runs_keep_their_frames_and_resume_bit_for_bit(tmp_path, sig):
 def test_a_run_onto_a_full_disk(tmp_path):
     res = stress.disk_full_trial(str(tmp_path))
     assert res["outcome"] == "clean" and res["intact"], res
+
+
+@pytest.mark.slow
+def test_a_run_killed_before_its_first_checkpoint_resumes_from_the_start(tmp_path):
+    """A kill right after frame 0 (or before the first of checkpoint_every frames) leaves no
+    checkpoint: resume starts the same run again (was: 'has no checkpoint to resume from')."""
+    from biofilm_jax.config import load_config
+    from biofilm_jax.sim.run import resume, simulate
+
+    cfg = load_config(stress.SMALL, ["run.t_end_h=0.5", "run.checkpoint_every=100"])
+    ref, cut = str(tmp_path / "ref.h5"), str(tmp_path / "cut.h5")
+    simulate(cfg, ref, progress=False)
+    simulate(cfg, cut, progress=False, stop_after_frames=1)
+    assert not RunFile(cut).has_checkpoint and RunFile(cut).n_frames == 2
+    resume(cut, progress=False)
+    assert stress.frames_equal(cut, ref)

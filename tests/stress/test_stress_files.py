@@ -94,3 +94,11 @@ def test_a_checkpoint_swap_cut_short_leaves_a_checkpoint(tmp_path):
     with h5py.File(path, "r") as f:
         assert set(f) == {"frames", "cells", "events", "checkpoint"}
     assert RunFile(path).checkpoint()[1]["t"] == 9.0
+
+
+def test_resume_of_a_file_whose_config_is_not_a_run_config(tmp_path):
+    path = str(tmp_path / "odd.h5")
+    with RunWriter(path, {"mode": "quasi3d"}) as w:
+        w.write_frame(0.0, _frame(1, 0), 0, 0)
+    rc, out, err = stress.cli(["resume", path])
+    assert stress.classify(rc, out, err, names=[path]) == "clean", err
