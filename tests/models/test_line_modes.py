@@ -66,8 +66,8 @@ def hinge(M, F, c, l=ELL, fields="zt"):
         g[2 * i + 1] -= 1.0
         g[2 * (i + 1) + 1] -= 1.0
         K -= (F / D) * np.outer(g, g)
-    # the (ℓ/4)Fθ² of both pistons on the end cells and of the contacts: −(ℓ/2)Fθ²
-    # per cell in all, already in (b3 − Fℓ)·(1/2)·2 above (½K convention: E = ½ vᵀKv)
+    # E = ½ vᵀKv: every cell has two ends (contacts or pistons), each −(ℓ/4)Fθ², hence the
+    # −Fℓ on the θθ diagonal above; each contact's −F w²/(2D) gives −(F/D) g gᵀ
     keep = [2 * i + "zt".index(f) for i in range(M) for f in fields]
     return K[np.ix_(keep, keep)]
 

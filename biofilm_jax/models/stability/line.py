@@ -45,7 +45,6 @@ Units μm, pN, pN·μm; shapes as stated per function; float64 throughout.
 from __future__ import annotations
 
 import math
-from functools import partial
 
 import jax
 import jax.numpy as jnp
