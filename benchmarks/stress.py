@@ -337,9 +337,34 @@ def frames_equal(a: str, b: str, n: int | None = None) -> bool:
     return True
 
 
+def wait_for_chunks(p, out: str, timeout: float = 900.0) -> float:
+    """Wait until the run ``p`` writing ``out`` has written a frame after frame 0 (start-up
+    and compile done); the time that took (s), or -1 if the process ended first."""
+    t0, size0 = time.perf_counter(), None
+    while time.perf_counter() - t0 < timeout and p.poll() is None:
+        size = os.path.getsize(out) if os.path.exists(out) else None
+        if size is not None and size0 is None:
+            size0 = size
+        elif size is not None and size > size0:
+            return time.perf_counter() - t0
+        time.sleep(0.02)
+    return -1.0
+
+
+def timed_reference(config: str, sets: list, ref: str) -> float:
+    """Run the uninterrupted reference; the seconds it spends writing chunks (after start-up)."""
+    p = subprocess.Popen(run_command(config, ref, sets), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
+    wait_for_chunks(p, ref)
+    t0 = time.perf_counter()
+    assert p.wait() == 0
+    return time.perf_counter() - t0
+
+
 def kill_trial(config: str, sets: list, ref: str, workdir: str, rng: random.Random, sig: int,
                start_delay: float, span: float) -> dict:
-    """One run killed by ``sig`` at a random moment, then read and resumed."""
+    """One run killed by ``sig`` at a random moment of its chunks (uniform over the
+    reference's ``span`` s after its first chunk), then read and resumed; start_delay < 0:
+    at a random moment up to |start_delay| s after the start (start-up, compile, frame 0)."""
     from biofilm_jax.errors import RunFileError
     from biofilm_jax.io import RunFile
 
@@ -348,7 +373,11 @@ def kill_trial(config: str, sets: list, ref: str, workdir: str, rng: random.Rand
         os.remove(out)
     p = subprocess.Popen(run_command(config, out, sets), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                          env=dict(os.environ), cwd=ROOT)
-    time.sleep(start_delay + rng.uniform(0, span))
+    if start_delay < 0:
+        time.sleep(rng.uniform(0, -start_delay))
+    else:
+        wait_for_chunks(p, out)
+        time.sleep(rng.uniform(0, span))
     finished = p.poll() is not None
     p.send_signal(sig)
     _, err = p.communicate(timeout=120)
@@ -375,9 +404,9 @@ def kill_trial(config: str, sets: list, ref: str, workdir: str, rng: random.Rand
     return res
 
 
-KILL_SETUPS = {  # name → (--set overrides, seconds to wait before the random moment, span)
-    "frames": (["run.t_end_h=0.5", "run.frame_interval_min=1"], 6.0, 14.0),
-    "writes": (["run.t_end_h=0.1", "run.frame_interval_min=0.05", "run.checkpoint_every=1"], 6.0, 14.0),
+KILL_SETUPS = {  # name → --set overrides of configs/small.toml
+    "frames": ["run.t_end_h=0.5", "run.frame_interval_min=1"],                               # 30 frames
+    "writes": ["run.t_end_h=0.1", "run.frame_interval_min=0.05", "run.checkpoint_every=1"],  # a frame + checkpoint / 4 s
 }
 
 
@@ -459,7 +488,9 @@ def physics_config(sets: list, mode: str, scheme: str, dt_factor: float, t_end_h
     data["run"] = {k: v for k, v in data["run"].items() if not k.startswith(("t_end", "frame_interval"))}
     cfg = parse_config(apply_overrides(data, sets + [f"run.scheme='{scheme}'", f"run.t_end_h={t_end_h}"]))
     dt = cfg.run.dt * dt_factor
-    return dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, dt=dt, frame_interval=100 * dt))
+    frames = max(1, round(cfg.run.t_end / (100 * dt)))  # whole chunks: no chunk of another length to compile
+    return dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, dt=dt, frame_interval=100 * dt,
+                                                            t_end=frames * 100 * dt))
 
 
 def physics_run(sets: list, mode: str, scheme: str, dt_factor: float, t_end_h: float) -> dict:
@@ -478,10 +509,14 @@ def physics_run(sets: list, mode: str, scheme: str, dt_factor: float, t_end_h: f
     finite = all(np.all(np.isfinite(c[k])) for k in ("r", "n", "l"))
     runaway = finite and (np.max(np.abs(c["r"][:, 2]), initial=0) > 50 * float(cfg.params.R) + 50
                           or np.max(np.abs(c["r"]), initial=0) > 1e4)
-    lost = len(c["l"]) + res.summary["n_removed"] != cfg.init.n_cells + res.summary["n_divisions"]
-    ok = finite and not runaway and not lost
-    return {"ok": ok, "dt": cfg.run.dt, "error": None if ok else f"SILENT: finite={finite} runaway={runaway} lost={lost}",
-            "n": len(c["l"]), "vertical": res.summary["vertical_fraction"], "wall": time.perf_counter() - t0}
+    n, removed = len(c["l"]), res.summary["n_removed"]
+    lost = n + removed != cfg.init.n_cells + res.summary["n_divisions"]
+    ejected = removed > n  # most cells thrown off the surface: a blow-up no check caught
+    ok = finite and not runaway and not lost and not ejected
+    error = None if ok else (f"SILENT: {removed} of {n + removed} cells thrown off the surface by t = {res.t:g} s"
+                             if ejected else f"SILENT: finite={finite} runaway={runaway} lost={lost}")
+    return {"ok": ok, "dt": cfg.run.dt, "error": error, "n": n, "removed": removed,
+            "vertical": res.summary["vertical_fraction"], "wall": time.perf_counter() - t0}
 
 
 def physics_case(sets, mode, scheme, t_end_h, log) -> dict:
@@ -521,8 +556,8 @@ def physics_table(t_end_h: float, modes, schemes, log) -> str:
                 if not b:
                     beyond = r["smallest"]["error"]
                 beyond = re.sub(r"\s+", " ", beyond.replace("|", "/"))[:260]
-                rows.append(f"| {name} | {mode} | {scheme} | {best} | "
-                            f"{b.get('n', '-')}, {100 * b.get('vertical', 0):.0f} % | {beyond} |")
+                rows.append(f"| {name} | {mode} | {scheme} | {best} | {b.get('n', '-')} (+{b.get('removed', '-')} "
+                            f"removed), {100 * b.get('vertical', 0):.0f} % | {beyond} |")
                 print(rows[-1], flush=True)
     return "\n".join(rows)
 
@@ -537,6 +572,9 @@ def config_stage(n: int, seed: int, worker_: Worker, run_share: float, tallies: 
     from biofilm_jax.errors import BiofilmError
 
     for i in range(n):
+        if i % 50 == 0:
+            print(f"  configs {i}/{n}: params {tallies['params']} run {tallies['run']} stability "
+                  f"{tallies['stability']}", file=sys.stderr, flush=True)
         text = random_toml(rng)
         o = params_outcome(text, workdir)
         tallies["params"][o] = tallies["params"].get(o, 0) + 1
@@ -583,21 +621,26 @@ def file_stage(tallies: dict, log) -> None:
 def kill_stage(n: int, seed: int, tallies: dict, log) -> None:
     rng = random.Random(seed)
     workdir = tempfile.mkdtemp(prefix="stress_kill_")
-    refs = {}
-    for name, (sets, _, _) in KILL_SETUPS.items():
+    refs, spans = {}, {}
+    for name, sets in KILL_SETUPS.items():
         refs[name] = os.path.join(workdir, f"ref_{name}.h5")
-        subprocess.run(run_command(SMALL, refs[name], sets), check=True, cwd=ROOT, capture_output=True)
+        spans[name] = timed_reference(SMALL, sets, refs[name])
     for i in range(n):
         name = "writes" if i % 2 else "frames"
-        sets, delay, span = KILL_SETUPS[name]
+        sets = KILL_SETUPS[name]
         sig = signal.SIGKILL if rng.random() < 0.7 else signal.SIGINT
-        res = kill_trial(SMALL, sets, refs[name], workdir, rng, sig, delay, span)
+        early = i % 10 == 9  # one in ten during start-up, compile or frame 0
+        res = kill_trial(SMALL, sets, refs[name], workdir, rng, sig, -20.0 if early else 0.0, 0.95 * spans[name])
         t = tallies["kills"]
         t["kills"] += 1
         t["readable"] += res["readable"]
         t["prefix_identical"] += res["prefix_identical"]
         t["resumed_identical"] += res["resumed_identical"]
         tallies["cells_lost"] += res["lost"]
+        t["finished_first"] = t.get("finished_first", 0) + res["finished_first"]
+        print(f"  kill {i + 1}/{n} ({name}, {res['signal']}): frames {res.get('frames')}, readable "
+              f"{res['readable']}, identical {res['prefix_identical']}, resumed identical {res['resumed_identical']}",
+              file=sys.stderr, flush=True)
         if not (res["readable"] and res["prefix_identical"] and res["resumed_identical"]):
             log(f"kill #{i} ({name}): {res}")
 

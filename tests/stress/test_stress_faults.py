@@ -146,11 +146,11 @@ def test_a_full_disk_is_one_line_and_leaves_every_frame_before(tmp_path):
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
 def test_killed_runs_keep_their_frames_and_resume_bit_for_bit(tmp_path, sig):
     rng = random.Random(int(sig))
-    sets, delay, span = stress.KILL_SETUPS["writes"]
+    sets = stress.KILL_SETUPS["writes"]
     ref = str(tmp_path / "ref.h5")
-    subprocess.run(stress.run_command(stress.SMALL, ref, sets), check=True, capture_output=True)
+    span = stress.timed_reference(stress.SMALL, sets, ref)
     for _ in range(2):
-        res = stress.kill_trial(stress.SMALL, sets, ref, str(tmp_path), rng, sig, delay, span)
+        res = stress.kill_trial(stress.SMALL, sets, ref, str(tmp_path), rng, sig, 0.0, 0.95 * span)
         assert res["readable"] and res["prefix_identical"] and res["resumed_identical"], res
         assert res["lost"] == 0, res
 
