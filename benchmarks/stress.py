@@ -337,17 +337,25 @@ def frames_equal(a: str, b: str, n: int | None = None) -> bool:
     return True
 
 
+def frames_written(out: str) -> int:
+    """Frames a run being written has flushed so far (0 if it cannot be read just now)."""
+    import h5py
+
+    try:
+        with h5py.File(out, "r", locking=False) as f:
+            return int(f["frames/t"].shape[0])
+    except (OSError, KeyError, RuntimeError):
+        return 0
+
+
 def wait_for_chunks(p, out: str, timeout: float = 900.0) -> float:
     """Wait until the run ``p`` writing ``out`` has written a frame after frame 0 (start-up
     and compile done); the time that took (s), or -1 if the process ended first."""
-    t0, size0 = time.perf_counter(), None
+    t0 = time.perf_counter()
     while time.perf_counter() - t0 < timeout and p.poll() is None:
-        size = os.path.getsize(out) if os.path.exists(out) else None
-        if size is not None and size0 is None:
-            size0 = size
-        elif size is not None and size > size0:
+        if os.path.exists(out) and frames_written(out) >= 2:
             return time.perf_counter() - t0
-        time.sleep(0.02)
+        time.sleep(0.05)
     return -1.0
 
 
