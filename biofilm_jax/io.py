@@ -208,6 +208,7 @@ class RunWriter:
             rm = ev.create_group("removals")
             for name, tail in (("t", ()), ("id", ()), ("r", (3,)), ("n", (3,)), ("l", ())):
                 _resizable(rm, name, tail, "i8" if name in _INT_FIELDS else "f8", chunk=1024)
+            self.f.flush()  # the config on disk at once: a kill before frame 0 leaves a file resume can restart
         else:
             try:
                 _check_format(self.f, self.path)
