@@ -180,15 +180,16 @@ def pair(dt=2.0, steps=60, tilt_deg=3.0):
 
 
 def use_kink_stiffness(on=True):
-    """Make the stepper add the near-parallel kink term (`stiffness.contact_kink_sums`)
-    to its contact blocks: ``schemes.mechanics_forces`` calls ``contact_gn_sums``
-    with ``kink=on`` (the one-line change of `sim.schemes` the fix needs)."""
-    import functools
-
+    """Make the stepper add (on, the default) or leave out the near-parallel kink term
+    (`stiffness.contact_kink_sums`) of its contact blocks, whatever ``schemes.mechanics_forces``
+    asks for — to measure the chatter without the fix (``on=False``)."""
     from biofilm_jax.physics import stiffness
     from biofilm_jax.sim import schemes
 
-    schemes.contact_gn_sums = functools.partial(stiffness.contact_gn_sums, kink=on)
+    def gn_sums(*args, kink=None, **kwargs):
+        return stiffness.contact_gn_sums(*args, kink=on, **kwargs)
+
+    schemes.contact_gn_sums = gn_sums
 
 
 def main(argv=None):

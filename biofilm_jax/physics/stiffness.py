@@ -221,6 +221,11 @@ def kink_weights(r, n, l, alive, params, pairs):
     δ = 2R − min(d_lo, d_hi), and τ(θ) = (1 − sin²θ/`KINK_WINDOW_SIN2`)₊² a taper
     in the angle θ between the cells (crossing cells have no such kink).
     """
+    # the stretch is found on cell i's axis, which makes the weights depend (slightly) on
+    # the order of the pair: take every pair as (lower slot, higher slot), so that a
+    # contact list (division pairs come as (new slot, old slot)) gives the blocks of
+    # all pairs exactly
+    pairs = jnp.stack([jnp.minimum(pairs[0], pairs[1]), jnp.maximum(pairs[0], pairs[1])])
     valid, (ic, jc), (ri, ni, li, rj, nj, lj) = gather_pairs(r, n, l, alive, pairs)
     lo_s, lo_t, hi_s, hi_t = jax.vmap(overlap_end_parameters)(ri, ni, li, rj, nj, lj)
 

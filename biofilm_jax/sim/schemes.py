@@ -66,8 +66,11 @@ def mechanics_forces(cells: CellState, pairs, params, stiffness: bool = True):
 
     The closest points of the listed pairs are found once (`energy.pair_closest`)
     and serve both the contact forces (``jax.grad`` of `energy.contact_energy`)
-    and the Gauss–Newton blocks; the surface forces and their (z, n_z) Hessian
-    come from one forward-over-reverse pass (`stiffness.surface_forces_and_hessian`).
+    and the Gauss–Newton blocks with the near-parallel kink term (`stiffness.contact_kink_sums`:
+    a secant stiffness for the torque jump where the closest point of two near-parallel
+    cells moves from one end of their overlap to the other, which made vertical
+    neighbours chatter at dt = 2 s; docs/chatter.md); the surface forces and their (z, n_z)
+    Hessian come from one forward-over-reverse pass (`stiffness.surface_forces_and_hessian`).
     F, G equal `energy.generalized_forces` (tests).
 
     Returns (F, G, S, surface) with F (N, 3) pN, G (N, 3) pN·μm; S (N, 3, 6) packed
@@ -81,7 +84,7 @@ def mechanics_forces(cells: CellState, pairs, params, stiffness: bool = True):
     G = (-gn).at[:, 2].add(jnp.where(alive, Gz, 0.0))
     if not stiffness:
         return F, G, None, None
-    S = contact_gn_sums(r, n, l, alive, params, pairs, closest)
+    S = contact_gn_sums(r, n, l, alive, params, pairs, closest, kink=True)
     return F, G, S, (hzz, hzn, hnn)
 
 

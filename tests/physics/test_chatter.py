@@ -145,3 +145,21 @@ def test_kink_term_keeps_the_step_consistent_as_dt_goes_to_zero():
     assert float(s2max) > 1e4  # the kink term is on, and large
     np.testing.assert_allclose(np.asarray(dn) / dt, np.asarray(ndot), rtol=1e-2, atol=1e-3 * float(jnp.abs(ndot).max()))
     np.testing.assert_allclose(np.asarray(dr) / dt, np.asarray(rdot), rtol=1e-2, atol=1e-3 * float(jnp.abs(rdot).max()))
+
+
+def test_kink_blocks_do_not_depend_on_the_order_of_a_pair(x64):
+    """The blocks are a function of the unordered pair: listing (j, i) instead of (i, j)
+    (a contact list lists a daughter's pairs as (new slot, old slot)) gives the same
+    packed sums to round-off.  Three cells at different lengths and small tilts, so the
+    overlapping stretch found on one cell's axis differs from the other's."""
+    p = default_params("quasi3d", dtype=jnp.float64)
+    r = np.array([[0.0, 0.0, 0.77], [0.3, 1.55, 0.77], [-0.6, -1.52, 0.77]])
+    phi = np.array([0.01, 0.035, -0.02])
+    n = np.stack([np.cos(phi), np.sin(phi), np.array([0.002, -0.001, 0.003])], 1)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    cells = make_state(r, n, np.array([2.33, 1.03, 1.6]), float(p.alpha_mean), capacity=4, dtype=jnp.float64)
+    pairs = jnp.asarray([[0, 0, 1], [1, 2, 2]], jnp.int32)
+    a = stiffness.contact_kink_sums(cells.r, cells.n, cells.l, cells.alive, p, pairs)
+    b = stiffness.contact_kink_sums(cells.r, cells.n, cells.l, cells.alive, p, pairs[::-1])
+    assert float(jnp.max(jnp.abs(a))) > 0  # the pairs do have a kink term
+    np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-9)

@@ -123,7 +123,7 @@ def test_packed_stiffness_solve_equals_assembled_one(rng):
     F, G, S, (hzz, hzn, hnn) = mechanics_forces(cells, pairs, p)
     K = friction_coefficients(cells.r, cells.n, cells.l, p)
     kappa = jnp.asarray(rng.uniform(0, 3, N))
-    D = contact_gn_blocks(cells.r, cells.n, cells.l, cells.alive, p, pairs)
+    D = contact_gn_blocks(cells.r, cells.n, cells.l, cells.alive, p, pairs, kink=True)
     D = D.at[:, 2, 2].add(hzz).at[:, 2, 5].add(hzn).at[:, 5, 2].add(hzn).at[:, 5, 5].add(hnn)
     D = D.at[:, jnp.arange(3, 6), jnp.arange(3, 6)].add(kappa[:, None])
     a = implicit_displacements(F, G, cells.n, K, D, 2.0, cells.alive)
