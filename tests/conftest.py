@@ -16,8 +16,8 @@ import pytest
 # clean CI checkout here segfaulted twice inside jax's cache (reading, then writing a
 # run_chunk executable, several hundred compilations into the session).
 os.environ["BIOFILM_JAX_CACHE"] = ""
-# No background compiles of the next capacity's chunk (sim.ahead) in the tests' many short
-# runs: they would only load the two cores; tests/sim/test_ahead.py turns it on itself.
+# No background compiles of the next capacity's chunk (sim.ahead, opt-in) in the tests'
+# many short runs, whatever the environment says: tests/sim/test_ahead.py turns it on.
 os.environ["BIOFILM_JAX_COMPILE_AHEAD"] = "0"
 
 jax.config.update("jax_enable_x64", True)

@@ -12,6 +12,10 @@ leaf's shape and dtype, and the static arguments — equals the one predicted is
 anything else (a layout the colony outgrew, a buffer grown in between) goes the usual
 jit way.  The executable is the one jit would have built for the same signature, so
 results are bit for bit those of a run without it (tested).
+
+Opt-in (``BIOFILM_JAX_COMPILE_AHEAD=1``): on a machine whose cores are all busy the
+extra thread only slows the run, the gain on an idle one is not yet measured, and a
+run that ends while a compile is in flight waits for it (`CompileAhead.close`).
 """
 
 from __future__ import annotations
@@ -77,3 +81,11 @@ class CompileAhead:
     def running(self) -> bool:
         """True while a compile is in flight."""
         return self._job is not None and self._job[1].is_alive()
+
+    def close(self) -> None:
+        """Wait for the compile in flight, if any, and drop it: a thread still inside XLA
+        when the interpreter exits aborts the process ("exception not rethrown")."""
+        if self._job is not None:
+            self._job[1].join()
+            self._job = None
+        self._ready = {}

@@ -152,9 +152,9 @@ class Run:
         self.grid = None            # `neighbors.NeighborGrid`, built by `regrid`
         self.centre = None          # the colony's origin, fixed for the whole run
         self.nbrs = self.origin = self.park = None  # the jax-md list and its layout (device)
-        # the next capacity's chunk compiled in the background (`compile_ahead`); off with
-        # BIOFILM_JAX_COMPILE_AHEAD=0
-        self.ahead = CompileAhead() if os.environ.get("BIOFILM_JAX_COMPILE_AHEAD", "1") != "0" else None
+        # the next capacity's chunk compiled in the background (`compile_ahead`); opt-in,
+        # with BIOFILM_JAX_COMPILE_AHEAD=1
+        self.ahead = CompileAhead() if os.environ.get("BIOFILM_JAX_COMPILE_AHEAD", "0") == "1" else None
 
     # --- the first carry -------------------------------------------------------
     def founder_capacity(self) -> int:
@@ -518,6 +518,8 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
         failing = False
     finally:
         bar.close()
+        if run.ahead is not None:
+            run.ahead.close()  # no compile thread left running at exit
         if writer:
             close_writer(writer, failing)
     return _result(out, carry, cells, run, wall0)

@@ -70,3 +70,4 @@ def test_a_run_with_chunks_compiled_ahead_is_bit_identical(monkeypatch):
     assert runs[-1].ahead is None
     for k in ("r", "n", "l", "id", "parent", "t_birth"):
         np.testing.assert_array_equal(on.cells[k], off.cells[k])
+    assert not runs[0].ahead.running()  # the run waited for its compile thread (no abort at exit)
