@@ -21,7 +21,10 @@ the event buffer, the neighbour list or the contact list overflows, a bit of the
 carry's status word (`errors.Status`) is set and the host (`run.py`) grows that
 buffer and redoes the chunk; non-finite states, steps that move a cell more than
 `MAX_MOVE`·R and adaptive steps that miss their tolerance set their bits too, and
-the host raises.
+the host raises.  (A quasi-3D cell that leaves the surface in its step is removed,
+whatever its speed: only the cells that stay count for the `MAX_MOVE` check — at
+η0/η1 = 1e-7 a cell squeezed off the surface has only the ambient drag and may fly
+microns in one step, which stopped such runs with "a cell moved … in one step".)
 
 The same step serves two drivers: `run_chunk` (neighbour list, host loop,
 any size) and `simulate_dense` (all pairs, fixed capacity, pure: jit-,
@@ -277,7 +280,7 @@ def colony_step(carry: SimCarry, ps, params, dt, key, opts: StepOptions):
     cells, ev, ps, n_new, div_status = jax.lax.cond(any_dividing, divide, no_division, ev, ps)
     return SimCarry(cells=cells, t=t, next_id=carry.next_id + 2 * n_new, n_removed=n_removed,
                     n_divisions=carry.n_divisions + n_new, status=status | div_status,
-                    max_move=jnp.maximum(carry.max_move, jnp.max(adv.move)), events=ev, h=adv.h,
+                    max_move=jnp.maximum(carry.max_move, jnp.max(jnp.where(alive, adv.move, 0.0))), events=ev, h=adv.h,
                     n_substeps=carry.n_substeps + adv.n_attempts), ps
 
 

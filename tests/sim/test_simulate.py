@@ -16,9 +16,11 @@ import pytest
 from biofilm_jax.config import parse_config
 from biofilm_jax.io import RunFile
 from biofilm_jax.errors import NonFiniteStateError, Status, StepTooLargeError
+from biofilm_jax.params import default_params
 from biofilm_jax.sim.run import Run, initial_carry, resume, simulate
-from biofilm_jax.sim.colony import StepOptions, simulate_dense
+from biofilm_jax.sim.colony import StepOptions, new_carry, simulate_dense
 from biofilm_jax.sim.schemes import Adaptive
+from biofilm_jax.sim.state import make_state
 
 
 def cfg_for(mode="quasi3d", **run):
@@ -286,3 +288,24 @@ def test_extrapolated_scheme_is_second_order_and_semi_implicit_first():
     assert 0.75 < slopes["semi_implicit"] < 1.2, slopes
     assert 1.8 < slopes["extrapolated"] < 2.3, slopes
     assert errs["extrapolated"][1] < 0.1 * errs["semi_implicit"][1]  # and it pays at dt = 0.125 s
+
+
+@pytest.mark.parametrize("mode", ["quasi3d", "full3d"])
+def test_a_cell_flung_off_the_surface_is_removed_not_a_step_too_large(mode):
+    """At η0/η1 = 1e-7 a cell pressed 0.3 μm into the surface and released has only the
+    ambient drag: one explicit step of 2 s flings it ~10⁴ μm up (Δz = dt·F_z/(η0 ℓ)).
+    Quasi-3D removes a cell that left the surface, so its flight does not count for
+    the MAX_MOVE check (status clear, one removal); in full 3D the cell stays and the
+    step is too large (Status.TOO_FAR)."""
+    p = default_params(mode, dtype=jnp.float64).replace(eta0=1e-7 * default_params(mode).eta1)
+    z0 = float(p.R - p.delta0)
+    r = np.array([[0.0, 0.0, z0], [10.0, 0.0, z0 - 0.3]])
+    cells = make_state(r, np.array([[1.0, 0, 0], [1.0, 0, 0]]), np.array([1.5, 1.5]), float(p.alpha_mean),
+                       capacity=4, dtype=jnp.float64)
+    out = simulate_dense(new_carry(cells, h=2.0), p, jnp.float64(2.0), jax.random.PRNGKey(0), 1,
+                         StepOptions(mode=mode, scheme="euler"))
+    assert float(out.cells.r[1, 2]) > 100.0  # it did fly
+    if mode == "quasi3d":
+        assert int(out.status) == 0 and int(out.n_removed) == 1
+    else:
+        assert int(out.status) & Status.TOO_FAR and int(out.n_removed) == 0
