@@ -186,9 +186,11 @@ def test_contact_list_run_follows_the_all_pairs_run():
 
 
 def test_contact_list_run_follows_the_all_pairs_run_adaptive():
-    """The same with the "adaptive" scheme, which re-checks the list before every substep."""
+    """The same with the "adaptive" scheme, which re-checks the list before every substep
+    (tol = 1e-4 R, so that it does take substeps: since the kink stiffness (chatter fix)
+    the scene's 2-s steps pass 1e-3 R whole)."""
     cfg, carry = dividing_colony()
-    cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, scheme="adaptive", tol=1e-3))
+    cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, scheme="adaptive", tol=1e-4))
     n_steps = 40
     listed, ps, dense = listed_and_dense(cfg, carry, n_steps)
     assert int(listed.n_substeps) > n_steps and not int(listed.status) & Status.SUBSTEPS
