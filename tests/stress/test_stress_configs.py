@@ -44,6 +44,14 @@ def tomls(draw):
     return "\n".join(lines) + "\n"
 
 
+def _toml_file(tmp_path, text: str) -> str:
+    """The config text written to a file; its path."""
+    path = str(tmp_path / "c.toml")
+    with open(path, "w") as f:
+        f.write(text)
+    return path
+
+
 def _assert_clean(e: Exception, text: str, path: str, extra=()):
     msg = str(e)
     assert "\n" not in msg, msg
@@ -53,9 +61,7 @@ def _assert_clean(e: Exception, text: str, path: str, extra=()):
 @SETTINGS
 @given(text=tomls())
 def test_random_configs_load_or_name_the_key(tmp_path, text):
-    path = str(tmp_path / "c.toml")
-    with open(path, "w") as f:
-        f.write(text)
+    path = _toml_file(tmp_path, text)
     try:
         cfg = load_config(path)
     except ConfigError as e:
@@ -69,9 +75,7 @@ def test_random_configs_load_or_name_the_key(tmp_path, text):
 @SETTINGS
 @given(text=tomls())
 def test_params_command_prints_one_line_or_a_finite_table(tmp_path, text):
-    path = str(tmp_path / "c.toml")
-    with open(path, "w") as f:
-        f.write(text)
+    path = _toml_file(tmp_path, text)
     rc, out, err = stress.cli(["params", path])
     assert stress.classify(rc, out, err, names=stress.config_names(text, path)) in ("ran", "clean"), (rc, err, text)
 
@@ -100,9 +104,7 @@ def continuum_tomls(draw):
 @SETTINGS
 @given(text=continuum_tomls())
 def test_random_continuum_configs_load_or_name_the_key(tmp_path, text):
-    path = str(tmp_path / "c.toml")
-    with open(path, "w") as f:
-        f.write(text)
+    path = _toml_file(tmp_path, text)
     try:
         load_continuum_config(path)
     except ConfigError as e:
