@@ -76,7 +76,7 @@ def _one_trajectory(scheme, dt, t_end_h):
     wall = time.perf_counter() - t0
     name = scheme.partition(":")[0]
     steps = int(round(cfg.run.t_end / cfg.run.dt))
-    evals = 2 * int(res.n_substeps) if name == "adaptive" else EVALS[name] * steps
+    evals = 2 * int(res.summary["substeps"]) if name == "adaptive" else EVALS[name] * steps
     return res.cells, wall, evals
 
 
