@@ -51,7 +51,7 @@ STATS = [("semi_implicit", 1.0), ("semi_implicit", 2.0), ("semi_implicit", 4.0),
          ("extrapolated", 4.0), ("extrapolated", 8.0), ("euler", 0.5)]
 #: the order the statistics runs are made in (the most needed first: a cut-short study
 #: still has whole seed sets of the default and its neighbours)
-STATS_ORDER = [1, 0, 2, 3, 4, 5]
+STATS_ORDER = [1, 3, 2, 0, 4, 5]
 EVALS = {"euler": 1, "semi_implicit": 1, "extrapolated": 2}
 NZ_BINS = np.linspace(0.0, 1.0, 21)
 
