@@ -259,9 +259,7 @@ class Adaptive(Scheme):
             err_cell = centre_line_move(r2 - r1, n2 - n1, c0.l)
             err = jnp.max(jnp.where(c0.alive, err_cell, 0.0)) / R
             ok = err <= self.tol
-            r_new = 2.0 * r2 - r1
-            n_new = 2.0 * n2 - n1
-            n_new = n_new / jnp.linalg.norm(n_new, axis=-1, keepdims=True)
+            r_new, n_new = _extrapolate(c, (r1, n1), (r2, n2))
             step_move = jnp.where(ok & c0.alive, centre_line_move(r_new - r, n_new - n, c0.l), 0.0)
             factor = jnp.clip(0.9 * jnp.sqrt(self.tol / jnp.maximum(err, 1e-30)), 0.2, 2.0)
             r = jnp.where(ok, r_new, r)
