@@ -2,9 +2,10 @@
 
 An `Ensemble` is a fixed set of seeds (common random numbers: the same founders,
 growth rates and division tree for every parameter value, so the ensemble mean is a
-deterministic function of the parameter) of one config, run with all pairs
-(`sim.colony.colony_step` on `contacts.DensePairs`) from t = 0 to a horizon, with a
-soft and a hard vertical fraction (`onset`) recorded every frame.
+deterministic function of the parameter) of one config, run with the production
+stepper (`sim.colony.colony_step`) on a contact list pruned from all pairs
+(`contacts.PrunedPairs`; or every pair, `contacts.DensePairs`) from t = 0 to a horizon,
+with a soft and a hard vertical fraction (`onset`) recorded every frame.
 
 The fitted coordinate is θ = ln P for one `Params` leaf P (``param``: "Sigma0",
 "E0", "eta1", "l0", ...); every other leaf keeps the config's value.  At Σ0 the
@@ -12,11 +13,13 @@ founders start at the rest height R − δ0(Σ0) of S13, so the initial state fo
 the parameter.
 
 Cost.  The colony doubles every ~35 min, so most steps hold few cells: a run goes
-through phases of growing capacity (`capacity_phases`, 32 → 64 → ... slots, all
-pairs), each a `sim.loops.trajectory`; a member that outgrows a phase's capacity
-raises `FitError` (``--capacity`` sets the last).  The batch axis ("member") is one
-``jax.vmap`` over (θ, founders, key); it can be swapped for a batched neighbour-list
-driver later.
+through phases of growing capacity (`capacity_phases`, 32 → 64 → ... slots), each a
+scan of frames; a member that outgrows a phase's capacity raises `FitError`
+(``--capacity`` sets the last).  The pair sum runs over the contacts (≈ 3 per cell), not
+the c(c−1)/2 pairs: 7× faster than all pairs at 128 slots (docs/fit.md).  The batch
+axis (`MEMBER_AXIS`) is one ``jax.vmap`` over (θ, founders, key), with the step's skip
+conditions (prune, remove, divide) ORed over it so they stay branches; once every
+member has crossed the onset the remaining frames are skipped (``stop_at_onset``).
 
 Discrete events.  Divisions do not depend on Σ0, E0 or η1 (lengths grow by S4 at
 rates keyed by cell id), so the division tree is common to all members of a seed;
@@ -42,9 +45,10 @@ import numpy as np
 from ..errors import BiofilmError, Status
 from ..physics.energy import all_pairs
 from ..physics.surface import touches_surface
+from ..analysis.frame import ONSET_FRACTION
 from ..sim.colony import StepOptions, chunk_status, colony_step
-from ..sim.contacts import DensePairs
-from ..sim.loops import trajectory
+from ..sim.contacts import DensePairs, PrunedPairs
+from ..sim.loops import any_member, repeated
 from ..sim.run import initial_carry, run_dtype
 from .onset import hard_vertical_fraction, smooth_onset, soft_vertical_fraction
 
@@ -52,6 +56,8 @@ __all__ = ["FitError", "Ensemble", "EnsembleRuns", "capacity_phases", "FITTABLE"
 
 #: Params leaves a fit may change (ln of the value is the coordinate).
 FITTABLE = ("Sigma0", "E0", "E_surface", "eta0", "eta1", "l0", "alpha_mean", "alpha_sd")
+#: The vmapped axis of the members (the step's ``StepOptions.batch_axis``).
+MEMBER_AXIS = "member"
 #: Status bits that end a run (the event buffers are logs the fit does not read).
 _FATAL = int(Status.CELL_SLOTS | Status.NON_FINITE | Status.TOO_FAR | Status.SUBSTEPS)
 
@@ -88,6 +94,9 @@ class _Spec:
     opts: StepOptions
     steps_per_frame: int
     phases: tuple
+    pairs: str = "pruned"
+    contacts_per_slot: int = 4
+    stop_at_onset: bool = True
 
 
 @jax.tree_util.register_dataclass
@@ -120,18 +129,50 @@ def _observe(R):
     return observe
 
 
-def _member(theta, carry, key, params, dt, t, spec: _Spec):
-    """One run at θ = ln P (P = ``spec.param``) through the capacity phases."""
+def _pairs(spec: _Spec, cap: int, skin, dtype):
+    if spec.pairs == "dense":
+        return DensePairs(all_pairs(cap))
+    return PrunedPairs.empty(cap, spec.contacts_per_slot * cap, skin, dtype, batch_axis=MEMBER_AXIS)
+
+
+def _member(theta, carry, key, params, dt, skin, t, spec: _Spec):
+    """One run at θ = ln P (P = ``spec.param``) through the capacity phases.
+
+    With ``spec.stop_at_onset`` the frames after every member of the batch has crossed
+    the onset level (soft and hard fractions both) are skipped (a branch ORed over the
+    vmapped members, `loops.any_member`): their records hold NaN."""
     p = params.replace(**{spec.param: jnp.exp(theta)})
     cells = carry.cells
     z = jnp.where(cells.alive, p.R - p.delta0, cells.r[:, 2])  # founders at rest (S13)
     carry = dataclasses.replace(carry, cells=cells.replace(r=cells.r.at[:, 2].set(z)))
+    observe = _observe(p.R)
+    nan = jnp.full((), jnp.nan, t.dtype)
+    done = jnp.asarray(False)
     records, status = [], []
     for n_frames, cap in spec.phases:
         carry = dataclasses.replace(carry, cells=carry.cells.with_capacity(cap), status=jnp.int32(0))
-        ps = DensePairs(all_pairs(cap))
-        step = lambda c, ps=ps: colony_step(c, ps, p, dt, key, spec.opts)[0]  # noqa: E731
-        carry, rec = trajectory(step, spec.steps_per_frame, n_frames, _observe(p.R))(carry)
+        ps = _pairs(spec, cap, skin, t.dtype)
+        step = lambda state: colony_step(*state, p, dt, key, spec.opts)  # noqa: E731
+        block = repeated(step, spec.steps_per_frame)
+
+        def frame(state, _, block=block):
+            c, ps, done = state
+
+            def go(c_ps):
+                c, ps = block(c_ps)
+                return (c, ps), observe(c)
+
+            def stay(c_ps):
+                return c_ps, (nan, nan, nan, nan)
+
+            if spec.stop_at_onset:
+                (c, ps), rec = jax.lax.cond(any_member(~done, MEMBER_AXIS), go, stay, (c, ps))
+                done = done | ((rec[0] >= ONSET_FRACTION) & (rec[1] >= ONSET_FRACTION))
+            else:
+                (c, ps), rec = go((c, ps))
+            return (c, ps, done), rec
+
+        (carry, ps, done), rec = jax.lax.scan(frame, (carry, ps, done), None, length=n_frames)
         status.append(chunk_status(carry, ps, p.R).status.astype(t.dtype))
         records.append(rec)
     soft, hard, n_alive, height = (jnp.concatenate(parts) for parts in zip(*records))
@@ -141,13 +182,14 @@ def _member(theta, carry, key, params, dt, t, spec: _Spec):
 
 
 @partial(jax.jit, static_argnames=("spec",))
-def _batch(thetas, carries, keys, params, dt, t, spec):
-    return jax.vmap(_member, in_axes=(0, 0, 0, None, None, None, None))(thetas, carries, keys, params, dt, t, spec)
+def _batch(thetas, carries, keys, params, dt, skin, t, spec):
+    return jax.vmap(_member, in_axes=(0, 0, 0, None, None, None, None, None), axis_name=MEMBER_AXIS)(
+        thetas, carries, keys, params, dt, skin, t, spec)
 
 
 @partial(jax.jit, static_argnames=("spec",))
-def _batch_jvp(thetas, carries, keys, params, dt, t, spec):
-    f = lambda th: _batch(th, carries, keys, params, dt, t, spec)  # noqa: E731
+def _batch_jvp(thetas, carries, keys, params, dt, skin, t, spec):
+    f = lambda th: _batch(th, carries, keys, params, dt, skin, t, spec)  # noqa: E731
     return jax.jvp(f, (thetas,), (jnp.ones_like(thetas),))
 
 
@@ -160,18 +202,26 @@ class Ensemble:
       param: the `Params` leaf fitted (one of `FITTABLE`); θ = ln of its value.
       horizon_s: simulated time of every run (s).
       frame_s: interval of the recorded fractions (s; a multiple of run.dt).
-      capacity: cell slots of the last phase (all pairs; 128 serves to ~4 h).
+      capacity: cell slots of the last phase (128 serves to ~4 h).
+      pairs: "pruned" (a contact list pruned from all pairs, `contacts.PrunedPairs`; grown
+        and the batch redone when it overflows) or "dense" (every pair, `DensePairs`).
+      stop_at_onset: skip the frames after every member of a batch has crossed the onset
+        level (their records are NaN); False records every frame to the horizon.
+      dtype: "float64" (default) or "float32".
     """
 
     def __init__(self, cfg, seeds, param: str = "Sigma0", horizon_s: float = 4 * 3600.0,
-                 frame_s: float = 120.0, capacity: int = 128):
+                 frame_s: float = 120.0, capacity: int = 128, pairs: str = "pruned",
+                 stop_at_onset: bool = True, dtype: str = "float64"):
         if param not in FITTABLE:
             raise FitError(f"--param {param!r} is not a fittable parameter: choose one of {', '.join(FITTABLE)}")
         seeds = [int(s) for s in seeds]
         if not seeds:
             raise FitError("an ensemble needs at least one seed")
         self.cfg, self.seeds, self.param = cfg, seeds, param
-        self.dtype = run_dtype("float64")
+        if pairs not in ("pruned", "dense"):
+            raise FitError(f"pairs {pairs!r} is not one of 'pruned', 'dense'")
+        self.dtype = run_dtype(dtype)
         self.params = cfg.params.astype(self.dtype)
         self.dt = float(cfg.run.dt)
         spf = max(1, int(round(frame_s / self.dt)))
@@ -181,8 +231,11 @@ class Ensemble:
             raise FitError(f"horizon {horizon_s} s holds fewer than two frames of {self.frame_s} s")
         self.t = jnp.arange(1, n_frames + 1, dtype=self.dtype) * self.frame_s
         phases = capacity_phases(n_frames, self.frame_s, cfg.init.n_cells, float(self.params.t_double), capacity)
-        opts = StepOptions(mode=cfg.mode, scheme=cfg.run.scheme, division_angle_sd=float(cfg.run.division_angle_sd))
-        self.spec = _Spec(param=param, opts=opts, steps_per_frame=spf, phases=phases)
+        opts = StepOptions(mode=cfg.mode, scheme=cfg.run.scheme, division_angle_sd=float(cfg.run.division_angle_sd),
+                           batch_axis=MEMBER_AXIS)
+        self.spec = _Spec(param=param, opts=opts, steps_per_frame=spf, phases=phases, pairs=pairs,
+                          stop_at_onset=bool(stop_at_onset))
+        self.skin = jnp.asarray(float(cfg.run.skin), self.dtype)
         first = phases[0][1]
         keys = [jax.random.PRNGKey(s) for s in seeds]
         carries = [initial_carry(cfg, self.dtype, first, k) for k in keys]
@@ -210,16 +263,25 @@ class Ensemble:
         """Runs at θ = ln P (scalar or (B,)) of members (indices, (B,); default all).
         Raises `FitError` if a member outgrew its capacity or failed."""
         th, carries, keys, members = self._members(thetas, members)
-        out = _batch(th, carries, keys, self.params, self.dt, self.t, self.spec)
-        self._check(out, members, th)
-        return out
+        return self._run(_batch, th, carries, keys, members)
 
     def tangents(self, thetas, members=None):
         """(runs, d runs/dθ) by forward mode (``jax.jvp``), each member in its own θ."""
         th, carries, keys, members = self._members(thetas, members)
-        out, tan = _batch_jvp(th, carries, keys, self.params, self.dt, self.t, self.spec)
-        self._check(out, members, th)
-        return out, tan
+        return self._run(_batch_jvp, th, carries, keys, members)
+
+    def _run(self, program, th, carries, keys, members):
+        """``program`` on the batch; a contact list that overflowed is doubled and the batch
+        redone (nothing is dropped); other failures raise `FitError` (`_check`)."""
+        while True:
+            res = program(th, carries, keys, self.params, self.dt, self.skin, self.t, self.spec)
+            out = res[0] if isinstance(res, tuple) else res
+            status = np.asarray(out.status).astype(np.int64)
+            if self.spec.pairs == "pruned" and np.any(status & int(Status.CONTACT_LIST)):
+                self.spec = dataclasses.replace(self.spec, contacts_per_slot=2 * self.spec.contacts_per_slot)
+                continue
+            self._check(out, members, th)
+            return res
 
     def onsets(self, thetas, members=None, require=True):
         """Smooth onsets (s), (B,) numpy; raises `FitError` if one is not reached."""

@@ -44,7 +44,7 @@ from ..errors import Status
 from ..physics.energy import all_pairs
 from ..physics.growth import alpha_for_ids, daughter_positions, grow_length, normal_by_id
 from ..physics.surface import touches_surface
-from .contacts import DensePairs, ListedPairs, empty_contacts
+from .contacts import DensePairs, ListedPairs, PrunedPairs, empty_contacts
 from .loops import any_member, repeated
 from .schemes import Scheme, SemiImplicit, scheme_named
 from .state import CellState
@@ -294,6 +294,8 @@ def chunk_status(carry: SimCarry, ps, R) -> SimCarry:
             (carry.max_move > MAX_MOVE * R, Status.TOO_FAR)]
     if isinstance(ps, ListedPairs):
         bits += [(ps.nbrs.did_buffer_overflow != 0, Status.NEIGHBOR_LIST), (ps.contacts.overflow, Status.CONTACT_LIST)]
+    elif isinstance(ps, PrunedPairs):
+        bits.append((ps.contacts.overflow, Status.CONTACT_LIST))
     live = c.alive[:, None]
     finite = (jnp.all(jnp.where(live, jnp.isfinite(c.r), True)) & jnp.all(jnp.where(live, jnp.isfinite(c.n), True))
               & jnp.all(jnp.where(c.alive, jnp.isfinite(c.l), True)))

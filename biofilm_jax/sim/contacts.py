@@ -53,7 +53,7 @@ from .loops import any_member
 from .neighbors import box_positions
 
 __all__ = ["ContactList", "centre_line_move", "empty_contacts", "segment_distances", "prune", "needs_prune",
-           "drop_dead", "add_division_pairs", "PairSource", "DensePairs", "ListedPairs"]
+           "drop_dead", "add_division_pairs", "PairSource", "DensePairs", "PrunedPairs", "ListedPairs"]
 
 
 def centre_line_move(dr, dn, l):
@@ -272,6 +272,53 @@ class ListedPairs(PairSource):
                        s.contacts.size, s.contacts.n_prunes)
             cl = dataclasses.replace(cl, overflow=cl.overflow | s.contacts.overflow)
             return dataclasses.replace(s, nbrs=nbrs, contacts=cl)
+
+        s = jax.lax.cond(any_member(needs_prune(self.contacts, cells, self.skin), self.batch_axis), redo, lambda s: s, self)
+        return s, s.contacts.pairs
+
+    def dropped(self, alive):
+        return dataclasses.replace(self, contacts=drop_dead(self.contacts, alive))
+
+    def divided(self, ok, target, before, after):
+        return dataclasses.replace(self, contacts=add_division_pairs(self.contacts, ok, target, before, after))
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class PrunedPairs(PairSource):
+    """A contact list pruned from *all* pairs of a fixed capacity: the `ListedPairs` rules
+    (prune, bound, division pairs, dropped cells) without the jax-md list, for small
+    colonies run many times (ensembles, `fit`): pure, vmap- and jvp-able, and the pair
+    sum costs the contacts, not the N(N−1)/2 pairs of `DensePairs`.
+
+    Attributes:
+      candidates: (2, N(N−1)/2) all pairs (`energy.all_pairs`), the prune's candidates.
+      contacts: `ContactList`; overflow (more contacts than its size) is reported by
+        `colony.chunk_status` as ``Status.CONTACT_LIST``.
+      skin: μm, the contact list's skin s.
+      batch_axis: static; as `ListedPairs.batch_axis`.
+    """
+
+    candidates: Any
+    contacts: ContactList
+    skin: Any
+    batch_axis: str | None = dataclasses.field(default=None, metadata={"static": True})
+
+    @classmethod
+    def empty(cls, capacity: int, size: int, skin, dtype, batch_axis=None):
+        """A stale list of ``size`` entries over ``capacity`` slots (the first step prunes)."""
+        from ..physics.energy import all_pairs
+
+        return cls(candidates=all_pairs(capacity).astype(jnp.int32), contacts=empty_contacts(capacity, size, dtype),
+                   skin=jnp.asarray(skin, dtype), batch_axis=batch_axis)
+
+    def refresh(self, cells, params):
+        """Re-prune from all pairs when the list may miss a contact; return (self, pairs)."""
+
+        def redo(s):
+            cl = prune(s.candidates, cells.r, cells.n, cells.l, cells.alive, params.R, s.skin,
+                       s.contacts.size, s.contacts.n_prunes)
+            return dataclasses.replace(s, contacts=dataclasses.replace(cl, overflow=cl.overflow | s.contacts.overflow))
 
         s = jax.lax.cond(any_member(needs_prune(self.contacts, cells, self.skin), self.batch_axis), redo, lambda s: s, self)
         return s, s.contacts.pairs

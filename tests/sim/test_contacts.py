@@ -185,6 +185,58 @@ def test_contact_list_run_follows_the_all_pairs_run():
     assert int(np.sum(listed_ok & (d < 2 * float(cfg.params.R)))) >= 20
 
 
+def pruned_run(cfg, carry, n_steps, size, batch=False):
+    """The chunk with `PrunedPairs` (a contact list pruned from all pairs); with ``batch``
+    two copies vmapped with the skip conditions ORed over them (axis "member")."""
+    from biofilm_jax.sim.colony import StepOptions, chunk_status, colony_step
+    from biofilm_jax.sim.contacts import PrunedPairs
+    from biofilm_jax.sim.loops import repeated
+
+    run = Run(cfg, jnp.float64, jax.random.PRNGKey(0))
+    axis = "member" if batch else None
+    opts = dataclasses.replace(run.opts, batch_axis=axis)
+
+    def one(carry):
+        ps = PrunedPairs.empty(carry.cells.capacity, size, cfg.run.skin, jnp.float64, batch_axis=axis)
+        step = lambda s: colony_step(*s, run.params, jnp.asarray(cfg.run.dt), run.key, opts)  # noqa: E731
+        carry, ps = repeated(step, n_steps)((carry, ps))
+        return chunk_status(carry, ps, run.params.R), ps
+
+    if batch:
+        two = jax.tree.map(lambda x: jnp.stack([x, x]), carry)
+        out, ps = jax.jit(jax.vmap(one, axis_name="member"))(two)
+        return jax.tree.map(lambda x: x[1], out), jax.tree.map(lambda x: x[1], ps)
+    return jax.jit(one)(carry)
+
+
+@pytest.mark.parametrize("batch", [False, True])
+def test_pruned_all_pairs_run_follows_the_all_pairs_run(batch):
+    """`PrunedPairs` evaluates only the pairs within 2R + skin of all pairs, re-pruned by the
+    same bound as the jax-md contact list: the 300-step dividing run (10+ divisions, a
+    removal, re-prunes) must follow the every-pair run to round-off, alone and vmapped."""
+    cfg, carry = dividing_colony()
+    n_steps = 300
+    pruned, ps = pruned_run(cfg, carry, n_steps, 4 * carry.cells.capacity, batch=batch)
+    dense = jax.jit(simulate_dense, static_argnames=("n_steps", "opts"))(
+        carry, cfg.params.astype(jnp.float64), jnp.asarray(cfg.run.dt), jax.random.PRNGKey(0), n_steps=n_steps,
+        opts=Run(cfg, jnp.float64, jax.random.PRNGKey(0)).opts)
+    assert int(ps.contacts.n_prunes) >= 2 and not bool(ps.contacts.overflow) and int(pruned.status) == 0
+    assert int(pruned.n_divisions) == int(dense.n_divisions) >= 10 and int(pruned.n_removed) == 1
+    alive = np.asarray(pruned.cells.alive)
+    np.testing.assert_array_equal(alive, np.asarray(dense.cells.alive))
+    np.testing.assert_allclose(np.asarray(pruned.cells.r)[alive], np.asarray(dense.cells.r)[alive], atol=1e-9)
+    np.testing.assert_allclose(np.asarray(pruned.cells.n)[alive], np.asarray(dense.cells.n)[alive], atol=1e-9)
+    # a pair count well below all pairs: what makes it cheaper than DensePairs
+    assert int(ps.contacts.count) < carry.cells.capacity * (carry.cells.capacity - 1) // 20
+
+
+def test_pruned_pairs_overflow_is_reported_not_dropped():
+    """A contact list too small for the contacts raises Status.CONTACT_LIST at the chunk's end."""
+    cfg, carry = dividing_colony()
+    pruned, ps = pruned_run(cfg, carry, 5, 8)
+    assert bool(ps.contacts.overflow) and int(pruned.status) & Status.CONTACT_LIST
+
+
 def test_contact_list_run_follows_the_all_pairs_run_adaptive():
     """The same with the "adaptive" scheme, which re-checks the list before every substep
     (tol = 1e-4 R, so that it does take substeps: since the kink stiffness (chatter fix)
