@@ -46,6 +46,7 @@ from ..errors import BiofilmError, Status
 from ..physics.energy import all_pairs
 from ..physics.surface import touches_surface
 from ..analysis.frame import ONSET_FRACTION
+from ..sim.batch import default_vector_width
 from ..sim.colony import StepOptions, chunk_status, colony_step
 from ..sim.contacts import DensePairs, PrunedPairs
 from ..sim.loops import any_member, repeated
@@ -97,6 +98,7 @@ class _Spec:
     pairs: str = "pruned"
     contacts_per_slot: int = 4
     stop_at_onset: bool = True
+    group: int = 0
 
 
 @jax.tree_util.register_dataclass
@@ -183,8 +185,18 @@ def _member(theta, carry, key, params, dt, skin, t, spec: _Spec):
 
 @partial(jax.jit, static_argnames=("spec",))
 def _batch(thetas, carries, keys, params, dt, skin, t, spec):
-    return jax.vmap(_member, in_axes=(0, 0, 0, None, None, None, None, None), axis_name=MEMBER_AXIS)(
-        thetas, carries, keys, params, dt, skin, t, spec)
+    """B members as groups of ``spec.group`` vmapped members run one group after another
+    (``lax.map``): a group's skip conditions and its stop at the onset are its own.
+    ``group`` 0: `sim.batch.default_vector_width` (one member at a time on a CPU — 3.2×
+    faster per member than 64 vmapped here, docs/fit.md — all of them on an accelerator)."""
+    one = lambda args: jax.vmap(_member, in_axes=(0, 0, 0, None, None, None, None, None),  # noqa: E731
+                                axis_name=MEMBER_AXIS)(*args, params, dt, skin, t, spec)
+    B = thetas.shape[0]
+    g = spec.group or default_vector_width(B)
+    g = g if B % g == 0 else B
+    grouped = jax.tree.map(lambda x: x.reshape((B // g, g) + x.shape[1:]), (thetas, carries, keys))
+    out = jax.lax.map(one, grouped)
+    return jax.tree.map(lambda x: x.reshape((B,) + x.shape[2:]), out)
 
 
 @partial(jax.jit, static_argnames=("spec",))
@@ -208,11 +220,12 @@ class Ensemble:
       stop_at_onset: skip the frames after every member of a batch has crossed the onset
         level (their records are NaN); False records every frame to the horizon.
       dtype: "float64" (default) or "float32".
+      group: members vmapped together (0: `sim.batch.default_vector_width`).
     """
 
     def __init__(self, cfg, seeds, param: str = "Sigma0", horizon_s: float = 4 * 3600.0,
                  frame_s: float = 120.0, capacity: int = 128, pairs: str = "pruned",
-                 stop_at_onset: bool = True, dtype: str = "float64"):
+                 stop_at_onset: bool = True, dtype: str = "float64", group: int = 0):
         if param not in FITTABLE:
             raise FitError(f"--param {param!r} is not a fittable parameter: choose one of {', '.join(FITTABLE)}")
         seeds = [int(s) for s in seeds]
@@ -234,7 +247,7 @@ class Ensemble:
         opts = StepOptions(mode=cfg.mode, scheme=cfg.run.scheme, division_angle_sd=float(cfg.run.division_angle_sd),
                            batch_axis=MEMBER_AXIS)
         self.spec = _Spec(param=param, opts=opts, steps_per_frame=spf, phases=phases, pairs=pairs,
-                          stop_at_onset=bool(stop_at_onset))
+                          stop_at_onset=bool(stop_at_onset), group=int(group))
         self.skin = jnp.asarray(float(cfg.run.skin), self.dtype)
         first = phases[0][1]
         keys = [jax.random.PRNGKey(s) for s in seeds]
