@@ -5,7 +5,7 @@
 * ``fit CONFIG --param Sigma0 --target-onset-h T [--seeds K] [--start X] [--sigma S]
   [--horizon-h H] [--capacity N] [--max-iter N] [--set SECTION.KEY=VALUE] [--json]
   [--plots DIR]`` — `biofilm_jax.fit.fit_onset` on an `Ensemble` of seeds 0..K−1
-  (float64, all pairs): one progress line per iteration (loss, value, onset, slope,
+  (float64, contact lists pruned from all pairs): one progress line per iteration (loss, value, onset, slope,
   time), then the fitted value with its statistical uncertainty from the seed spread.
 
 Bad options, an unknown ``--param``, an unreachable target and a run that outgrows its
@@ -109,16 +109,16 @@ def register(subparsers) -> None:
         "fit", help="fit a parameter (Sigma0, E0, eta1, l0, ...) to a verticalization onset time",
         description="Gradient fit (optax Adam on ln P, smoothed ensemble gradient with common random "
         "numbers) of one model parameter so that the ensemble-mean smooth onset (5 %% soft vertical "
-        "fraction of surface cells) equals a measured onset time. Runs are float64, all pairs.")
+        "fraction of surface cells) equals a measured onset time. Runs are float64, each to its onset.")
     p.add_argument("config", help="TOML config (e.g. configs/default.toml)")
     p.add_argument("--param", default="Sigma0", help="Params leaf to fit (default Sigma0)")
     p.add_argument("--target-onset-h", type=float, required=True, help="measured onset time, hours")
-    p.add_argument("--seeds", type=int, default=8, help="ensemble size (seeds 0..K-1; default 8)")
+    p.add_argument("--seeds", type=int, default=32, help="ensemble size (seeds 0..K-1; default 32)")
     p.add_argument("--start", type=float, help="starting value of the parameter (its units; default the config's)")
-    p.add_argument("--sigma", type=float, default=0.1, help="smoothing scale in ln P (default 0.1)")
+    p.add_argument("--sigma", type=float, default=0.2, help="smoothing scale in ln P (default 0.2)")
     p.add_argument("--horizon-h", type=float, help="simulated time per run, h (default target + 1 h)")
-    p.add_argument("--capacity", type=int, default=128, help="cell slots of the last phase (default 128)")
-    p.add_argument("--max-iter", type=int, default=15)
+    p.add_argument("--capacity", type=int, default=256, help="cell slots of the last phase (default 256)")
+    p.add_argument("--max-iter", type=int, default=25)
     p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a config value")
     p.add_argument("--json", action="store_true", help="print the result as JSON (progress to stderr)")
     p.add_argument("--plots", metavar="DIR", help="write the loss and value per iteration as a PNG")

@@ -11,11 +11,11 @@
 A layer beside `analysis`: imports sim, models, physics, analysis and the top level.
 """
 
-from .estimators import Estimate, finite_difference, pathwise, smoothed
+from .estimators import Estimate, finite_difference, pathwise, smoothed, weighted_slope
 from .gradients import FITTABLE, Ensemble, EnsembleRuns, FitError
 from .onset import SOFT_WIDTH, hard_onset, hard_vertical_fraction, smooth_onset, soft_vertical_fraction
 from .optimize import FitResult, check_target, fit_onset
 
 __all__ = ["Ensemble", "EnsembleRuns", "FitError", "FITTABLE", "Estimate", "pathwise", "smoothed",
-           "finite_difference", "FitResult", "fit_onset", "check_target", "SOFT_WIDTH", "smooth_onset",
+           "finite_difference", "weighted_slope", "FitResult", "fit_onset", "check_target", "SOFT_WIDTH", "smooth_onset",
            "hard_onset", "soft_vertical_fraction", "hard_vertical_fraction"]

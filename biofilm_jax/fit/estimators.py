@@ -23,9 +23,23 @@ from the seed spread, per-member slopes, runs used).
 
   unbiased for dJ_σ/dθ (E[ε²] = 1 for a J linear on the scale σ); the mean of the
   pair averages is the matching estimate of J_σ(θ).  Cost: 2KM runs, value included.
-* `finite_difference` — the reference: central differences of J with step h on the
-  same members, (J(θ+h) − J(θ−h))/2h, standard error from the paired per-member
-  differences (2K runs per step h).
+* `finite_difference` — central differences of J with step h on the same members,
+  (J(θ+h) − J(θ−h))/2h, standard error from the paired per-member differences (2K
+  runs per step h).  Where J has structure on the scale h (it does at 1.4× the
+  default Σ0, docs/fit.md) this is the slope of J on the scale h, not of J_σ;
+* `weighted_slope` — the reference for `smoothed`: a scan of J on a grid θ + d,
+  |d| ≤ 2σ in steps of σ/4 (the same members), and the Gaussian-weighted
+  least-squares slope
+
+      ĝ_LS = Σ_d w_d (d − d̄) J(θ+d) / Σ_d w_d (d − d̄)²,   w_d = exp(−d²/2σ²),     (6)
+
+  the slope of J on the scale σ (for a quadratic J it is J'(θ) = dJ_σ/dθ exactly),
+  every member's slope linear in its onsets, so the error is their spread.  The same
+  scan gives the central differences for every h on the grid (`scan_slopes`): the
+  plateau check.  Why not a finite difference of J_σ with the Gaussian average done by
+  quadrature: J has sharp structure common to every seed (docs/fit.md), which a few
+  quadrature nodes do not average — that difference had no plateau (+0.63 ± 0.16 at
+  h = 0.05 against −0.63 ± 0.07 at h = 0.1 at the default Σ0).
 """
 
 from __future__ import annotations
@@ -36,7 +50,7 @@ import numpy as np
 
 from .gradients import Ensemble
 
-__all__ = ["Estimate", "pathwise", "smoothed", "finite_difference", "draws"]
+__all__ = ["Estimate", "pathwise", "smoothed", "finite_difference", "weighted_slope", "scan", "scan_slopes", "draws"]
 
 
 @dataclasses.dataclass
@@ -90,7 +104,7 @@ def smoothed(ens: Ensemble, theta: float, sigma: float = 0.1, eps=None) -> Estim
     t_on = ens.onsets(thetas, np.concatenate([members, members])).reshape(2, K, M)
     g_k = (e.reshape(K, M) * (t_on[0] - t_on[1]) / (2 * sigma)).mean(1)
     v_k = (0.5 * (t_on[0] + t_on[1])).mean(1)
-    return Estimate("smoothed", float(theta), float(v_k.mean()), _se(v_k), float(g_k.mean()), _se(g_k),
+    return Estimate(f"smoothed(s={sigma:g})", float(theta), float(v_k.mean()), _se(v_k), float(g_k.mean()), _se(g_k),
                     g_k, v_k, 2 * K * M)
 
 
@@ -103,3 +117,42 @@ def finite_difference(ens: Ensemble, theta: float, h: float) -> Estimate:
     v_k = 0.5 * (t_on[0] + t_on[1])
     return Estimate(f"fd(h={h:g})", float(theta), float(v_k.mean()), _se(v_k), float(g_k.mean()), _se(g_k),
                     g_k, v_k, 2 * K)
+
+
+
+def scan(ens: Ensemble, theta: float, offsets) -> np.ndarray:
+    """Onsets (P, K) s of every member at θ + d for the P offsets d (P·K runs)."""
+    d = np.asarray(offsets, float)
+    K = ens.size
+    return ens.onsets(np.repeat(theta + d, K), np.tile(np.arange(K), len(d))).reshape(len(d), K)
+
+
+def scan_slopes(offsets, t, sigma: float):
+    """Per-member slopes from a `scan` t (P, K) at symmetric offsets d (P,): the central
+    differences {h: (K,)} for every h = d > 0 with −d also scanned, and the
+    Gaussian-weighted least-squares slope (6) with weights exp(−d²/2σ²), (K,)."""
+    d = np.asarray(offsets, float)
+    fd = {}
+    for i in range(len(d)):
+        j = int(np.argmin(abs(d + d[i])))
+        if d[i] > 1e-12 and abs(d[j] + d[i]) < 1e-9:
+            fd[round(float(d[i]), 6)] = (t[i] - t[j]) / (2 * d[i])
+    w = np.exp(-0.5 * (d / sigma) ** 2)
+    x = d - np.sum(w * d) / np.sum(w)
+    return fd, np.einsum("p,pk->k", w * x, t) / np.sum(w * x * x)
+
+
+def weighted_slope(ens: Ensemble, theta: float, sigma: float, span: float | None = None,
+                   step: float | None = None) -> Estimate:
+    """The Gaussian-weighted LS slope (6) of the ensemble mean from a scan of θ ± ``span``
+    (default 2σ) in steps of ``step`` (default σ/4): the reference for `smoothed` at
+    the same σ ((2·span/step + 1)·K runs)."""
+    span = 2 * sigma if span is None else span
+    step = sigma / 4 if step is None else step
+    n = int(round(span / step))
+    d = np.arange(-n, n + 1) * step
+    t = scan(ens, theta, d)
+    _, g_k = scan_slopes(d, t, sigma)
+    v_k = t[n]
+    return Estimate(f"scan-ls(s={sigma:g})", float(theta), float(v_k.mean()), _se(v_k), float(g_k.mean()),
+                    _se(g_k), g_k, v_k, t.size)

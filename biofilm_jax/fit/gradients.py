@@ -221,11 +221,13 @@ class Ensemble:
         level (their records are NaN); False records every frame to the horizon.
       dtype: "float64" (default) or "float32".
       group: members vmapped together (0: `sim.batch.default_vector_width`).
+      chunk: members per compiled call (batches are run in slices of this size, so one
+        compilation serves every batch size).
     """
 
     def __init__(self, cfg, seeds, param: str = "Sigma0", horizon_s: float = 4 * 3600.0,
                  frame_s: float = 120.0, capacity: int = 128, pairs: str = "pruned",
-                 stop_at_onset: bool = True, dtype: str = "float64", group: int = 0):
+                 stop_at_onset: bool = True, dtype: str = "float64", group: int = 0, chunk: int = 16):
         if param not in FITTABLE:
             raise FitError(f"--param {param!r} is not a fittable parameter: choose one of {', '.join(FITTABLE)}")
         seeds = [int(s) for s in seeds]
@@ -249,6 +251,9 @@ class Ensemble:
         self.spec = _Spec(param=param, opts=opts, steps_per_frame=spf, phases=phases, pairs=pairs,
                           stop_at_onset=bool(stop_at_onset), group=int(group))
         self.skin = jnp.asarray(float(cfg.run.skin), self.dtype)
+        if group and chunk % group:
+            raise FitError(f"chunk {chunk} is not a multiple of group {group}")
+        self.chunk = int(chunk)
         first = phases[0][1]
         keys = [jax.random.PRNGKey(s) for s in seeds]
         carries = [initial_carry(cfg, self.dtype, first, k) for k in keys]
@@ -284,10 +289,25 @@ class Ensemble:
         return self._run(_batch_jvp, th, carries, keys, members)
 
     def _run(self, program, th, carries, keys, members):
-        """``program`` on the batch; a contact list that overflowed is doubled and the batch
-        redone (nothing is dropped); other failures raise `FitError` (`_check`)."""
+        """``program`` on the batch in slices of ``self.chunk`` members (the last padded with
+        copies of its first member, then dropped): one compiled shape serves every batch
+        size, and members are independent (`_batch`), so slicing changes nothing.  A contact
+        list that overflowed is doubled and the batch redone (nothing is dropped); other
+        failures raise `FitError` (`_check`)."""
+        B, C = th.shape[0], self.chunk
+
+        def sliced(a, i, n):
+            x = a[i:i + n]
+            return jnp.concatenate([x, jnp.repeat(x[:1], C - n, axis=0)]) if n < C else x
+
         while True:
-            res = program(th, carries, keys, self.params, self.dt, self.skin, self.t, self.spec)
+            parts = []
+            for i in range(0, B, C):
+                n = min(C, B - i)
+                args = jax.tree.map(lambda a: sliced(a, i, n), (th, carries, keys))
+                res = program(*args, self.params, self.dt, self.skin, self.t, self.spec)
+                parts.append(jax.tree.map(lambda a, n=n: a[:n], res))
+            res = jax.tree.map(lambda *a: jnp.concatenate(a), *parts)
             out = res[0] if isinstance(res, tuple) else res
             status = np.asarray(out.status).astype(np.int64)
             if self.spec.pairs == "pruned" and np.any(status & int(Status.CONTACT_LIST)):

@@ -3,7 +3,10 @@
 Loss: L(θ) = ((J_σ(θ) − T)/1 h)², with J_σ the smoothed ensemble-mean onset
 (`estimators.smoothed`, eq. 4: value and slope from the same 2KM runs, the draws ε
 fixed for the whole fit) and T the target onset (s); θ = ln P.  Optimiser: optax
-Adam (β1 = 0.5: little momentum, the slope is noisy) on θ, the gradient
+Adam (β1 = 0.5: little momentum, the slope is noisy; β2 = 0.9: the step scale
+follows the recent gradients — with the default 0.999 the large clipped gradient of
+a far start kept the steps at ~1/5 of the rate near the root, and a fit from 2× did
+not converge in 15 iterations) on θ, the gradient
 dL/dθ = 2 (J_σ − T) ĝ / (1 h)² clipped to norm ``clip``, the learning rate decaying
 by ``decay`` per iteration (Adam's steps have size ~lr whatever the residual, so a
 decaying rate is what lets the iterate settle).  θ is kept inside ``bounds``
@@ -79,9 +82,9 @@ def _record(k, theta, e, target_s, loss, wall):
                 target_h=target_s / HOUR, loss=loss, time_s=wall)
 
 
-def fit_onset(ens: Ensemble, target_s: float, start: float | None = None, *, sigma: float = 0.1,
-              n_draws: int = 1, learning_rate: float = 0.15, decay: float = 0.9, clip: float = 1.0,
-              max_iter: int = 15, tol_s: float = 60.0, bounds=(0.1, 10.0),
+def fit_onset(ens: Ensemble, target_s: float, start: float | None = None, *, sigma: float = 0.2,
+              n_draws: int = 1, learning_rate: float = 0.15, decay: float = 0.93, clip: float = 1.0,
+              max_iter: int = 25, tol_s: float = 60.0, bounds=(0.1, 10.0),
               callback: Callable | None = None, strict: bool = True) -> FitResult:
     """Fit ``ens.param`` so that the smoothed ensemble-mean onset equals ``target_s`` (s).
 
@@ -104,7 +107,7 @@ def fit_onset(ens: Ensemble, target_s: float, start: float | None = None, *, sig
         raise FitError(f"start {math.exp(theta):.4g} is outside the bounds {bounds} x the config's {ens.param}")
     eps = draws(ens.size, n_draws)
     opt = optax.chain(optax.clip_by_global_norm(clip),
-                      optax.adam(optax.exponential_decay(learning_rate, 1, decay), b1=0.5))
+                      optax.adam(optax.exponential_decay(learning_rate, 1, decay), b1=0.5, b2=0.9))
     state = opt.init(np.float64(theta))
     history, t_start, on_bound, converged = [], time.time(), 0, False
     for k in range(max_iter):

@@ -107,3 +107,29 @@ def test_unreachable_target_and_bad_numbers_are_clear_errors():
     # 9 h is inside the horizon but beyond any onset the trend reaches: no convergence
     with pytest.raises(FitError, match="unreachable"):
         fit_onset(ens, 9 * HOUR, max_iter=6)
+
+
+
+def test_weighted_scan_slope_is_the_closed_form_slope_and_its_differences_plateau():
+    """Eq. (6) on the toy: for the quadratic trend the Gaussian-weighted LS slope over a
+    symmetric grid is J'(θ) = b + 2c(θ − θ*) exactly (the even part of d drops out of
+    Σ w (d − d̄) d² on a symmetric grid), so with the rough part off it is exact to
+    round-off, and with it on (η = 0.05 h, ω = 2000: slope amplitude ηω ≫ b per member)
+    it is within 3 of its own error of the closed form; the central differences of the
+    same scan with h ≥ 0.1 are within 3 errors of it too (the plateau)."""
+    from biofilm_jax.fit import weighted_slope
+    from biofilm_jax.fit.estimators import scan, scan_slopes
+
+    smooth = ToyEnsemble(8, seed=7, eta=0.0)
+    e = weighted_slope(smooth, 0.3, 0.2)
+    assert e.n_runs == 17 * 8 and e.grad == pytest.approx(smooth.slope(0.3), rel=1e-9)
+    ens = ToyEnsemble(64, seed=8)
+    e = weighted_slope(ens, 0.3, 0.2)
+    assert abs(e.grad - ens.slope(0.3)) < 3 * e.grad_se and e.grad_se < 0.1 * abs(ens.slope(0.3))
+    d = np.arange(-8, 9) * 0.05
+    fd, _ = scan_slopes(d, scan(ens, 0.3, d), 0.2)
+    assert sorted(fd) == pytest.approx([0.05 * k for k in range(1, 9)])
+    for h, g in fd.items():
+        if h >= 0.1:
+            exact = ens.b + 2 * ens.c * (0.3 - ens.theta_star)
+            assert abs(g.mean() - exact) < 3 * g.std(ddof=1) / 8 + 1e-9, h
