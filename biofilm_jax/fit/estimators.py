@@ -19,10 +19,15 @@ from the seed spread, per-member slopes, runs used).
   J_σ(θ) = E_ε J(θ + σε), ε ~ N(0, 1), by antithetic evolution strategies with
   common random numbers: member k gets M fixed draws ε_km and
 
-      ĝ = (1/KM) Σ_km ε_km [t_k(θ + σε_km) − t_k(θ − σε_km)] / (2σ),          (4)
+      ĝ = Σ_km ε_km [t_k(θ + σε_km) − t_k(θ − σε_km)] / (2σ Σ_km ε_km²),       (4)
 
-  unbiased for dJ_σ/dθ (E[ε²] = 1 for a J linear on the scale σ); the mean of the
-  pair averages is the matching estimate of J_σ(θ).  Cost: 2KM runs, value included.
+  self-normalised: the textbook form divides by KM instead of Σ ε², which is unbiased
+  only on average over the draws (E[ε²] = 1) — for the *fixed* draws of a fit it
+  scales the slope by the sample mean of ε², 0.66 for the 32 draws of `draws(32)`
+  (measured: every slope 34 % low against the scan's, docs/fit.md).  (4) is the
+  least-squares slope of the antithetic differences on ε: exact for a J linear on the
+  scale σ whatever the draws.  The mean of the pair averages is the matching estimate
+  of J_σ(θ).  Cost: 2KM runs, value included.
 * `finite_difference` — central differences of J with step h on the same members,
   (J(θ+h) − J(θ−h))/2h, standard error from the paired per-member differences (2K
   runs per step h).  Where J has structure on the scale h (it does at 1.4× the
@@ -102,7 +107,7 @@ def smoothed(ens: Ensemble, theta: float, sigma: float = 0.1, eps=None) -> Estim
     e = eps.reshape(-1)
     thetas = np.concatenate([theta + sigma * e, theta - sigma * e])
     t_on = ens.onsets(thetas, np.concatenate([members, members])).reshape(2, K, M)
-    g_k = (e.reshape(K, M) * (t_on[0] - t_on[1]) / (2 * sigma)).mean(1)
+    g_k = (e.reshape(K, M) * (t_on[0] - t_on[1]) / (2 * sigma)).mean(1) / np.mean(e * e)  # (4), per member
     v_k = (0.5 * (t_on[0] + t_on[1])).mean(1)
     return Estimate(f"smoothed(s={sigma:g})", float(theta), float(v_k.mean()), _se(v_k), float(g_k.mean()), _se(g_k),
                     g_k, v_k, 2 * K * M)

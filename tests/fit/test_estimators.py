@@ -133,3 +133,15 @@ def test_weighted_scan_slope_is_the_closed_form_slope_and_its_differences_platea
         if h >= 0.1:
             exact = ens.b + 2 * ens.c * (0.3 - ens.theta_star)
             assert abs(g.mean() - exact) < 3 * g.std(ddof=1) / 8 + 1e-9, h
+
+
+def test_smoothed_slope_is_exact_for_a_linear_objective_whatever_the_fixed_draws():
+    """Eq. (4) is self-normalised (divided by Σ ε², not by KM): for J linear in θ the
+    antithetic differences are exactly 2σε·b, so the estimate is b for any fixed draws —
+    the textbook 1/KM form would give b times the draws' sample mean of ε², 0.66 for
+    the 32 default draws (the 34 % low slopes measured on the simulator)."""
+    ens = ToyEnsemble(32, seed=5, c=0.0, eta=0.0)
+    eps = draws(32, 1)
+    assert abs(np.mean(eps**2) - 1) > 0.3  # the draws are far from their expectation
+    e = smoothed(ens, 0.2, 0.2, eps)
+    assert e.grad == pytest.approx(ens.b, rel=1e-9)
