@@ -15,9 +15,11 @@ Prints, for the default config (float64, all pairs, `fit.gradients.Ensemble`):
    seeds 0..K−1 from starts 0.5× and 2× Σ0_true (table: start, fitted Σ0, Σ0_true,
    iterations, wall time).
 
-Usage: .venv/bin/python benchmarks/gradient_check.py [--seeds 8] [--factors 1,1.4,2] [--no-chaos]
-       [--steps 0.1,0.2] [--sigma 0.1] [--pathwise-seeds 4] [--json out.json]
-       .venv/bin/python benchmarks/gradient_check.py --fit [--seeds 8] [--true-factor 1.4]
+Usage: .venv/bin/python benchmarks/gradient_check.py [--seeds 32] [--factors 1,1.4,2] [--no-chaos]
+       [--steps 0.1,0.2] [--sigma 0.2[,0.1,...]] [--curve 0.5,1,2] [--pathwise-seeds 4] [--json out.json]
+       .venv/bin/python benchmarks/gradient_check.py --fit [--seeds 32] [--true-factor 2]
+The slope of J on the scale sigma from a scan (the reference for the smoothed
+estimator) is benchmarks/onset_scan.py.
 """
 
 from __future__ import annotations
@@ -147,10 +149,10 @@ def fit_table(cfg, K, true_factor, sigma, horizon_h):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", default="configs/default.toml")
-    ap.add_argument("--seeds", type=int, default=8)
+    ap.add_argument("--seeds", type=int, default=32)
     ap.add_argument("--factors", default="1,1.4,2")
     ap.add_argument("--steps", default="0.1,0.2")
-    ap.add_argument("--sigma", default="0.1", help="smoothing scale(s) in ln Sigma0 (comma-separated; the fit uses the first)")
+    ap.add_argument("--sigma", default="0.2", help="smoothing scale(s) in ln Sigma0 (comma-separated; the fit uses the first)")
     ap.add_argument("--curve", default="", help="factors of the forward curve J(Sigma0), e.g. 0.5,0.7,1,1.4,2,2.8,4")
     ap.add_argument("--horizon-h", type=float, default=4.5)
     ap.add_argument("--pathwise-seeds", type=int, default=4)
