@@ -34,7 +34,7 @@ def test_smoothed_gradient_agrees_with_the_slope_of_a_scan_of_the_same_ensemble(
     ensemble mean over θ ± 0.4 in steps of 0.05 agree within 3 combined standard
     errors, and both are clearly negative (larger adhesion, earlier onset: the sign of
     ∂p_t/∂Σ0, S36).  The scan's own central differences with h = 0.2 and 0.3 agree
-    with its LS slope within 3 errors (the plateau)."""
+    with its LS slope and with the ES slope within 3 errors (the plateau)."""
     from biofilm_jax.fit.estimators import scan, scan_slopes
 
     ens = Ensemble(small, range(16), horizon_s=HORIZON, capacity=CAP)
@@ -48,6 +48,7 @@ def test_smoothed_gradient_agrees_with_the_slope_of_a_scan_of_the_same_ensemble(
     for h in (0.2, 0.3):
         g = fd[h]
         assert abs(g.mean() - ls) < 3 * math.hypot(g.std(ddof=1) / 4, ls_se), h
+        assert abs(g.mean() - es.grad) < 3 * math.hypot(g.std(ddof=1) / 4, es.grad_se), h  # ES against FD
 
 
 def test_synthetic_fit_on_the_simulator_recovers_sigma0_true_from_both_starts(small):
