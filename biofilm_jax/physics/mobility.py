@@ -25,6 +25,7 @@ round-off for any step.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from .safe import safe_div, safe_sqrt
@@ -119,9 +120,9 @@ def tangent_basis(n):
     return jnp.stack([t1, t2], -1)
 
 
-def _cholesky_solve_lists(A, b):
-    """Unrolled Cholesky solve; A[i][j] (i ≥ j) and b[i] are batched (N,) arrays."""
-    k = len(b)
+def _cholesky_factor(A):
+    """Unrolled Cholesky factor L (lists, L[i][j] for i ≥ j) of A[i][j] (i ≥ j), batched (N,)."""
+    k = len(A)
     L = [[None] * k for _ in range(k)]
     for i in range(k):
         for j in range(i + 1):
@@ -132,6 +133,12 @@ def _cholesky_solve_lists(A, b):
                 L[i][i] = jnp.sqrt(s)
             else:
                 L[i][j] = s / L[j][j]
+    return L
+
+
+def _cholesky_subst(L, b):
+    """x with L Lᵀ x = b (forward then back substitution), lists of batched (N,) arrays."""
+    k = len(b)
     y = [None] * k
     for i in range(k):
         s = b[i]
@@ -145,6 +152,33 @@ def _cholesky_solve_lists(A, b):
             s = s - L[m][i] * x[m]
         x[i] = s / L[i][i]
     return x
+
+
+@jax.custom_jvp
+def _cholesky_solve_lists(A, b):
+    """Unrolled Cholesky solve; A[i][j] (i ≥ j, the lower triangle of a symmetric
+    positive definite A) and b[i] are batched (N,) arrays.
+
+    Its forward-mode derivative reuses the factor: ẋ = A⁻¹(ḃ − Ȧ x), Ȧ the symmetric
+    matrix of the lower-triangle tangents (`_cholesky_solve_jvp`) — one more
+    substitution instead of differentiating the factorisation (tests: equal to the
+    autodiff tangent and to finite differences)."""
+    return _cholesky_subst(_cholesky_factor(A), b)
+
+
+@_cholesky_solve_lists.defjvp
+def _cholesky_solve_jvp(primals, tangents):
+    A, b = primals
+    dA, db = tangents
+    k = len(b)
+    L = _cholesky_factor(A)
+    x = _cholesky_subst(L, b)
+
+    def sym(M, i, j):  # the symmetric matrix of the lower triangle
+        return M[i][j] if i >= j else M[j][i]
+
+    r = [db[i] - sum(sym(dA, i, j) * x[j] for j in range(k)) for i in range(k)]
+    return x, _cholesky_subst(L, r)
 
 
 def cholesky_solve(A, b):

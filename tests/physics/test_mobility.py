@@ -131,3 +131,38 @@ def test_exponential_map_keeps_unit_norm(dtype, rng):
     for _ in range(100):
         n = advance_orientation(n, ndot, 0.05)
     assert np.allclose(np.asarray(jnp.linalg.norm(n, axis=1)), 1.0, atol=10 * float(np.finfo(dtype).eps))
+
+
+def test_cholesky_solve_tangent_reuses_the_factor_and_equals_autodiff_and_fd():
+    """The custom forward-mode rule of the unrolled solve, ẋ = A⁻¹(ḃ − Ȧx) with Ȧ the
+    symmetric matrix of the lower-triangle tangents, equals the tangent of autodiff
+    through the factorisation (to round-off) and a central difference (to O(h²)),
+    for a batch of random SPD 5×5 systems and random tangents of A and b."""
+    import jax
+    import jax.numpy as jnp
+    from biofilm_jax.physics.mobility import _cholesky_factor, _cholesky_solve_lists, _cholesky_subst
+
+    jax.config.update("jax_enable_x64", True)
+    rng = np.random.default_rng(3)
+    N, k = 7, 5
+    Q = rng.standard_normal((N, k, k))
+    A = np.einsum("nij,nkj->nik", Q, Q) + k * np.eye(k)
+    b = rng.standard_normal((N, k))
+    dQ = rng.standard_normal((N, k, k))
+    dA = dQ + dQ.transpose(0, 2, 1)
+    db = rng.standard_normal((N, k))
+    low = lambda M: [[jnp.asarray(M[:, i, j]) if j <= i else None for j in range(k)] for i in range(k)]  # noqa: E731
+    vec = lambda v: [jnp.asarray(v[:, i]) for i in range(k)]  # noqa: E731
+
+    def solve(f, s):
+        return jnp.stack(f(low(A + s * dA), vec(b + s * db)), -1)
+
+    custom = jax.jvp(lambda s: solve(_cholesky_solve_lists, s), (0.0,), (1.0,))
+    plain = jax.jvp(lambda s: solve(lambda A_, b_: _cholesky_subst(_cholesky_factor(A_), b_), s), (0.0,), (1.0,))
+    np.testing.assert_array_equal(np.asarray(custom[0]), np.asarray(plain[0]))  # same primal
+    np.testing.assert_allclose(np.asarray(custom[1]), np.asarray(plain[1]), rtol=1e-10, atol=1e-12)
+    h = 1e-5
+    fd = (np.asarray(solve(_cholesky_solve_lists, h)) - np.asarray(solve(_cholesky_solve_lists, -h))) / (2 * h)
+    np.testing.assert_allclose(np.asarray(custom[1]), fd, rtol=1e-6, atol=1e-8)
+    # and the solution itself: A x = b
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", A, np.asarray(custom[0])), b, rtol=1e-10, atol=1e-12)
