@@ -291,10 +291,12 @@ class Ensemble:
     def _run(self, program, th, carries, keys, members):
         """``program`` on the batch in slices of ``self.chunk`` members (the last padded with
         copies of its first member, then dropped): one compiled shape serves every batch
-        size, and members are independent (`_batch`), so slicing changes nothing.  A contact
+        size from ``chunk`` up (a smaller batch runs as it is), and members are
+        independent (`_batch`), so slicing changes nothing.  A contact
         list that overflowed is doubled and the batch redone (nothing is dropped); other
         failures raise `FitError` (`_check`)."""
-        B, C = th.shape[0], self.chunk
+        B = th.shape[0]
+        C = min(self.chunk, B)  # a batch smaller than a slice is not padded
 
         def sliced(a, i, n):
             x = a[i:i + n]
