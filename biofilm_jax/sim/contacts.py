@@ -53,7 +53,7 @@ from .loops import any_member
 from .neighbors import box_positions
 
 __all__ = ["ContactList", "centre_line_move", "empty_contacts", "segment_distances", "prune", "needs_prune",
-           "drop_dead", "add_division_pairs", "PairSource", "DensePairs", "PrunedPairs", "ListedPairs"]
+           "drop_dead", "add_division_pairs", "PairSource", "DensePairs", "ContactListSource", "PrunedPairs", "ListedPairs"]
 
 
 def centre_line_move(dr, dn, l):
@@ -237,9 +237,38 @@ class DensePairs(PairSource):
         return self
 
 
+class ContactListSource(PairSource):
+    """A pair source that keeps a `ContactList` (attribute ``contacts``, skin ``skin``,
+    static ``batch_axis``) pruned from candidate pairs (`candidates_now`): the one place
+    of the re-prune, removal and division rules shared by `ListedPairs` and
+    `PrunedPairs`."""
+
+    def candidates_now(self, cells):
+        """(source, candidates (2, M)): the candidate pairs of a prune now."""
+        raise NotImplementedError
+
+    def refresh(self, cells, params):
+        """Re-prune when the list may miss a contact; return (self, pairs (2, P))."""
+
+        def redo(s):
+            s, candidates = s.candidates_now(cells)
+            cl = prune(candidates, cells.r, cells.n, cells.l, cells.alive, params.R, s.skin,
+                       s.contacts.size, s.contacts.n_prunes)
+            return dataclasses.replace(s, contacts=dataclasses.replace(cl, overflow=cl.overflow | s.contacts.overflow))
+
+        s = jax.lax.cond(any_member(needs_prune(self.contacts, cells, self.skin), self.batch_axis), redo, lambda s: s, self)
+        return s, s.contacts.pairs
+
+    def dropped(self, alive):
+        return dataclasses.replace(self, contacts=drop_dead(self.contacts, alive))
+
+    def divided(self, ok, target, before, after):
+        return dataclasses.replace(self, contacts=add_division_pairs(self.contacts, ok, target, before, after))
+
+
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
-class ListedPairs(PairSource):
+class ListedPairs(ContactListSource):
     """The jax-md neighbour list and the contact list pruned from it (module docstring).
 
     Attributes:
@@ -263,29 +292,14 @@ class ListedPairs(PairSource):
         """(N, 2) positions of the cells in jax-md's box (`neighbors.box_positions`)."""
         return box_positions(cells.r, cells.alive, self.origin, self.park)
 
-    def refresh(self, cells, params):
-        """Re-prune when the list may miss a contact; return (self, pairs (2, P))."""
-
-        def redo(s):
-            nbrs = s.nbrs.update(s.positions(cells))
-            cl = prune(nbrs.idx, cells.r, cells.n, cells.l, cells.alive, params.R, s.skin,
-                       s.contacts.size, s.contacts.n_prunes)
-            cl = dataclasses.replace(cl, overflow=cl.overflow | s.contacts.overflow)
-            return dataclasses.replace(s, nbrs=nbrs, contacts=cl)
-
-        s = jax.lax.cond(any_member(needs_prune(self.contacts, cells, self.skin), self.batch_axis), redo, lambda s: s, self)
-        return s, s.contacts.pairs
-
-    def dropped(self, alive):
-        return dataclasses.replace(self, contacts=drop_dead(self.contacts, alive))
-
-    def divided(self, ok, target, before, after):
-        return dataclasses.replace(self, contacts=add_division_pairs(self.contacts, ok, target, before, after))
+    def candidates_now(self, cells):
+        nbrs = self.nbrs.update(self.positions(cells))
+        return dataclasses.replace(self, nbrs=nbrs), nbrs.idx
 
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
-class PrunedPairs(PairSource):
+class PrunedPairs(ContactListSource):
     """A contact list pruned from *all* pairs of a fixed capacity: the `ListedPairs` rules
     (prune, bound, division pairs, dropped cells) without the jax-md list, for small
     colonies run many times (ensembles, `fit`): pure, vmap- and jvp-able, and the pair
@@ -312,19 +326,5 @@ class PrunedPairs(PairSource):
         return cls(candidates=all_pairs(capacity).astype(jnp.int32), contacts=empty_contacts(capacity, size, dtype),
                    skin=jnp.asarray(skin, dtype), batch_axis=batch_axis)
 
-    def refresh(self, cells, params):
-        """Re-prune from all pairs when the list may miss a contact; return (self, pairs)."""
-
-        def redo(s):
-            cl = prune(s.candidates, cells.r, cells.n, cells.l, cells.alive, params.R, s.skin,
-                       s.contacts.size, s.contacts.n_prunes)
-            return dataclasses.replace(s, contacts=dataclasses.replace(cl, overflow=cl.overflow | s.contacts.overflow))
-
-        s = jax.lax.cond(any_member(needs_prune(self.contacts, cells, self.skin), self.batch_axis), redo, lambda s: s, self)
-        return s, s.contacts.pairs
-
-    def dropped(self, alive):
-        return dataclasses.replace(self, contacts=drop_dead(self.contacts, alive))
-
-    def divided(self, ok, target, before, after):
-        return dataclasses.replace(self, contacts=add_division_pairs(self.contacts, ok, target, before, after))
+    def candidates_now(self, cells):
+        return self, self.candidates
