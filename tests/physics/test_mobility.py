@@ -134,13 +134,14 @@ def test_exponential_map_keeps_unit_norm(dtype, rng):
 
 
 def test_cholesky_solve_tangent_reuses_the_factor_and_equals_autodiff_and_fd():
-    """The custom forward-mode rule of the unrolled solve, ẋ = A⁻¹(ḃ − Ȧx) with Ȧ the
-    symmetric matrix of the lower-triangle tangents, equals the tangent of autodiff
-    through the factorisation (to round-off) and a central difference (to O(h²)),
-    for a batch of random SPD 5×5 systems and random tangents of A and b."""
+    """The custom forward-mode rule of the unrolled solve (`mobility.cholesky_solve`,
+    the same rule as the semi-implicit step's), ẋ = A⁻¹(ḃ − Ȧx) with Ȧ the symmetric
+    matrix of the lower-triangle tangents, equals the tangent of ``jnp.linalg.solve``
+    (autodiff of an independent LU solve, to round-off) and a central difference (to
+    O(h²)), for a batch of random SPD 5×5 systems and random tangents of A and b."""
     import jax
     import jax.numpy as jnp
-    from biofilm_jax.physics.mobility import _cholesky_factor, _cholesky_solve_lists, _cholesky_subst
+    from biofilm_jax.physics.mobility import cholesky_solve
 
     jax.config.update("jax_enable_x64", True)
     rng = np.random.default_rng(3)
@@ -151,18 +152,15 @@ def test_cholesky_solve_tangent_reuses_the_factor_and_equals_autodiff_and_fd():
     dQ = rng.standard_normal((N, k, k))
     dA = dQ + dQ.transpose(0, 2, 1)
     db = rng.standard_normal((N, k))
-    low = lambda M: [[jnp.asarray(M[:, i, j]) if j <= i else None for j in range(k)] for i in range(k)]  # noqa: E731
-    vec = lambda v: [jnp.asarray(v[:, i]) for i in range(k)]  # noqa: E731
 
     def solve(f, s):
-        return jnp.stack(f(low(A + s * dA), vec(b + s * db)), -1)
+        return f(jnp.asarray(A + s * dA), jnp.asarray(b + s * db))
 
-    custom = jax.jvp(lambda s: solve(_cholesky_solve_lists, s), (0.0,), (1.0,))
-    plain = jax.jvp(lambda s: solve(lambda A_, b_: _cholesky_subst(_cholesky_factor(A_), b_), s), (0.0,), (1.0,))
-    np.testing.assert_array_equal(np.asarray(custom[0]), np.asarray(plain[0]))  # same primal
-    np.testing.assert_allclose(np.asarray(custom[1]), np.asarray(plain[1]), rtol=1e-10, atol=1e-12)
+    custom = jax.jvp(lambda s: solve(cholesky_solve, s), (0.0,), (1.0,))
+    lu = jax.jvp(lambda s: solve(lambda A_, b_: jnp.linalg.solve(A_, b_[..., None])[..., 0], s), (0.0,), (1.0,))
+    np.testing.assert_allclose(np.asarray(custom[0]), np.asarray(lu[0]), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(custom[1]), np.asarray(lu[1]), rtol=1e-10, atol=1e-12)
     h = 1e-5
-    fd = (np.asarray(solve(_cholesky_solve_lists, h)) - np.asarray(solve(_cholesky_solve_lists, -h))) / (2 * h)
+    fd = (np.asarray(solve(cholesky_solve, h)) - np.asarray(solve(cholesky_solve, -h))) / (2 * h)
     np.testing.assert_allclose(np.asarray(custom[1]), fd, rtol=1e-6, atol=1e-8)
-    # and the solution itself: A x = b
     np.testing.assert_allclose(np.einsum("nij,nj->ni", A, np.asarray(custom[0])), b, rtol=1e-10, atol=1e-12)
