@@ -236,6 +236,8 @@ class Ensemble:
         self.cfg, self.seeds, self.param = cfg, seeds, param
         if pairs not in ("pruned", "dense"):
             raise FitError(f"pairs {pairs!r} is not one of 'pruned', 'dense'")
+        if dtype not in ("float64", "float32"):
+            raise FitError(f"dtype {dtype!r} is not one of 'float64', 'float32'")
         self.dtype = run_dtype(dtype)
         self.params = cfg.params.astype(self.dtype)
         self.dt = float(cfg.run.dt)
@@ -251,6 +253,8 @@ class Ensemble:
         self.spec = _Spec(param=param, opts=opts, steps_per_frame=spf, phases=phases, pairs=pairs,
                           stop_at_onset=bool(stop_at_onset), group=int(group))
         self.skin = jnp.asarray(float(cfg.run.skin), self.dtype)
+        if int(chunk) < 1 or int(group) < 0:
+            raise FitError(f"chunk must be >= 1 and group >= 0, got chunk {chunk}, group {group}")
         if group and chunk % group:
             raise FitError(f"chunk {chunk} is not a multiple of group {group}")
         self.chunk = int(chunk)

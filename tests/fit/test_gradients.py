@@ -63,6 +63,12 @@ def test_bad_param_and_overflow_are_clear_errors(cfg):
         Ensemble(cfg, [0], param="Sigma")
     with pytest.raises(FitError, match="at least one seed"):
         Ensemble(cfg, [])
+    with pytest.raises(FitError, match="dtype 'flaot64' is not one of"):
+        Ensemble(cfg, [0], dtype="flaot64")  # a typo must not silently run in float32
+    with pytest.raises(FitError, match="pairs 'all' is not one of"):
+        Ensemble(cfg, [0], pairs="all")
+    with pytest.raises(FitError, match="chunk must be >= 1"):
+        Ensemble(cfg, [0], chunk=0)
     # 2 slots cannot hold the colony of 90 minutes (the founder's daughters divide at
     # about 70 min: 3–4 cells)
     ens = Ensemble(cfg, [0], horizon_s=90 * 60.0, frame_s=900.0, capacity=2)
