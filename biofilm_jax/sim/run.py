@@ -321,6 +321,34 @@ class Run:
                 f"a cell moved {float(new.max_move):.3g}{' l.u.' if code else ' μm'} in one step of dt = "
                 f"{dt:g}{s_} between t = {t0:g}{s_} and {t1:g}{s_} (more than {MAX_MOVE:g} R): the step is "
                 f"too large for the mechanics (or the cells overlap too much); reduce {dt_key}")
+        if self.opts.scheme.name == "euler" and int(new.events.n_rem) > 0:
+            # Explicit Euler on the stiff (z, n_z) mode of a cell resting on the surface is stable only
+            # for dt < 2/λ, λ the largest eigenvalue of K⁻¹H (vertical friction K, surface Hessian H;
+            # = 3E/η0 for a flat cell: docs/stress.md).  Above it the mode oscillates with period 2
+            # and grows until the cell leaves the surface, which quasi-3D would take for a detachment.
+            # The bound of the rest state, once per run; raised only when a cell was removed.
+            dt_max = self.__dict__.get("euler_dt_max")
+            if dt_max is None:
+                from ..physics.mobility import friction_coefficients
+                from ..physics.stiffness import surface_forces_and_hessian
+
+                p = self.params
+                l = jnp.asarray([float(p.l0), float(p.l_div)], self.dtype)
+                r = jnp.zeros((2, 3), self.dtype).at[:, 2].set(p.R - p.delta0)
+                n = jnp.zeros((2, 3), self.dtype).at[:, 0].set(1.0)
+                _, _, hzz, hzn, hnn = (np.asarray(h, float) for h in surface_forces_and_hessian(r, n, l, p))
+                k = np.asarray(friction_coefficients(r, n, l, p), float)[:, 2]  # (z, n_z) moments k0, k1, k2
+                lam = max(np.linalg.eigvals(np.linalg.solve([[k[i, 0], k[i, 1]], [k[i, 1], k[i, 2]]],
+                                                             [[hzz[i], hzn[i]], [hzn[i], hnn[i]]])).real.max()
+                          for i in range(2))
+                dt_max = self.euler_dt_max = 2.0 / lam if lam > 0 else math.inf
+            if dt >= dt_max:
+                ev = new.events
+                raise StepTooLargeError(
+                    f"explicit Euler is unstable at dt = {dt:g}{s_}: cell id {int(ev.rem_id[0])} was thrown off "
+                    f"the surface at t = {float(ev.rem_t[0]):.6g}{s_} by the growing oscillation of its height "
+                    f"and tilt (Euler needs dt < {dt_max:.4g}{s_}, 2/λ of a cell resting on the surface); "
+                    f"reduce {dt_key} below {dt_max:.4g}{s_} or use run.scheme = \"semi_implicit\"")
 
     def locate_blowup(self, start, n_steps: int):
         """Replay a chunk one step at a time; raise `NonFiniteStateError` at the first
