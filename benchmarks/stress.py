@@ -485,9 +485,9 @@ LADDER = (4.0, 2.0, 1.0, 0.5, 0.25, 0.125)  # × the mode's config dt
 BASES = {"quasi3d": os.path.join(ROOT, "configs", "default.toml"), "full3d": os.path.join(ROOT, "configs", "full3d.toml")}
 
 
-def physics_config(sets: list, mode: str, scheme: str, dt_factor: float, t_end_h: float):
+def physics_config(sets: list, mode: str, scheme: str, dt_factor: float, t_end_h: float, steps: int = 100):
     """The mode's config (default.toml, full3d.toml) with ``sets``, the scheme, dt × dt_factor
-    and 100 steps a frame (one compiled program for every dt)."""
+    and ``steps`` steps a frame (one compiled program for every dt)."""
     from biofilm_jax.config import apply_overrides, parse_config, read_toml
 
     data = read_toml(BASES[mode])
@@ -496,18 +496,18 @@ def physics_config(sets: list, mode: str, scheme: str, dt_factor: float, t_end_h
     data["run"] = {k: v for k, v in data["run"].items() if not k.startswith(("t_end", "frame_interval"))}
     cfg = parse_config(apply_overrides(data, sets + [f"run.scheme='{scheme}'", f"run.t_end_h={t_end_h}"]))
     dt = cfg.run.dt * dt_factor
-    frames = max(1, round(cfg.run.t_end / (100 * dt)))  # whole chunks: no chunk of another length to compile
-    return dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, dt=dt, frame_interval=100 * dt,
-                                                            t_end=frames * 100 * dt))
+    frames = max(1, round(cfg.run.t_end / (steps * dt)))  # whole chunks: no chunk of another length to compile
+    return dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, dt=dt, frame_interval=steps * dt,
+                                                            t_end=frames * steps * dt))
 
 
-def physics_run(sets: list, mode: str, scheme: str, dt_factor: float, t_end_h: float) -> dict:
+def physics_run(sets: list, mode: str, scheme: str, dt_factor: float, t_end_h: float, steps: int = 100) -> dict:
     """One run: 'ok', or the error it stopped with, or 'SILENT' (non-finite, runaway or lost
     cells that no error reported)."""
     from biofilm_jax.errors import BiofilmError
     from biofilm_jax.sim.run import simulate
 
-    cfg = physics_config(sets, mode, scheme, dt_factor, t_end_h)
+    cfg = physics_config(sets, mode, scheme, dt_factor, t_end_h, steps)
     t0 = time.perf_counter()
     try:
         res = simulate(cfg, None, progress=False)
@@ -551,10 +551,31 @@ def physics_case(sets, mode, scheme, t_end_h, log) -> dict:
     return {"best": best, "above": above, "smallest": results[min(results)]}
 
 
-def physics_table(t_end_h: float, modes, schemes, log) -> str:
+def physics_at_dts(t_end_h: float, modes, schemes, cases, dts, steps: int, log) -> str:
+    """Each case, mode and scheme at each dt of ``dts`` (s; no ladder), ``steps`` steps a frame:
+    one row per run with what it gave (for dt far from the config's, e.g. 1e-3 s)."""
+    rows = ["| case | mode | scheme | dt (s) | horizon (h) | outcome | cells (+removed), vertical | wall (s) |",
+            "|---|---|---|---|---|---|---|---|"]
+    for name in cases:
+        for mode in modes:
+            for scheme in schemes:
+                for dt in dts:
+                    base = physics_config(PHYSICS_CASES[name], mode, scheme, 1.0, t_end_h).run.dt
+                    r = physics_run(PHYSICS_CASES[name], mode, scheme, dt / base, t_end_h, steps)
+                    log(f"  {mode} {scheme} {name} dt {dt:g}: {r}")
+                    out = "stable" if r["ok"] else re.sub(r"\s+", " ", r["error"].replace("|", "/"))[:260]
+                    cells = f"{r['n']} (+{r['removed']}), {100 * r['vertical']:.0f} %" if "n" in r else "-"
+                    rows.append(f"| {name} | {mode} | {scheme} | {dt:g} | {t_end_h:g} | {out} | {cells} | {r['wall']:.0f} |")
+                    print(rows[-1], flush=True)
+    return "\n".join(rows)
+
+
+def physics_table(t_end_h: float, modes, schemes, log, cases=None) -> str:
     rows = ["| case | mode | scheme | largest stable dt (s) | cells at t_end, vertical | one rung above it |",
             "|---|---|---|---|---|---|"]
     for name, sets in PHYSICS_CASES.items():
+        if cases is not None and name not in cases:
+            continue
         for mode in modes:
             for scheme in schemes:
                 r = physics_case(sets, mode, scheme, t_end_h, log)
@@ -664,6 +685,9 @@ def main(argv=None) -> int:
     ap.add_argument("--physics-t-end-h", type=float, default=3.0)
     ap.add_argument("--modes", default="quasi3d,full3d")
     ap.add_argument("--schemes", default="semi_implicit,euler,adaptive")
+    ap.add_argument("--cases", default=None, help="with --physics: the cases (names of PHYSICS_CASES, ';'-separated)")
+    ap.add_argument("--dts", default=None, help="with --physics: these dt (s, comma-separated) instead of the ladder")
+    ap.add_argument("--steps-per-frame", type=int, default=100, help="with --dts: steps a frame (a chunk)")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
@@ -673,9 +697,18 @@ def main(argv=None) -> int:
         import jax
 
         jax.config.update("jax_enable_x64", True)
+        cases = args.cases.split(";") if args.cases else None
+        unknown = sorted(set(cases or ()) - set(PHYSICS_CASES))
+        if unknown:
+            ap.error(f"--cases: unknown {unknown}; the cases are {sorted(PHYSICS_CASES)}")
         with open(args.log, "w") as logf:
-            print(physics_table(args.physics_t_end_h, args.modes.split(","), args.schemes.split(","),
-                                lambda m: (logf.write(m + "\n"), logf.flush())))
+            log = lambda m: (logf.write(m + "\n"), logf.flush())  # noqa: E731
+            modes, schemes = args.modes.split(","), args.schemes.split(",")
+            if args.dts:
+                print(physics_at_dts(args.physics_t_end_h, modes, schemes, cases or list(PHYSICS_CASES),
+                                     [float(x) for x in args.dts.split(",")], args.steps_per_frame, log))
+            else:
+                print(physics_table(args.physics_t_end_h, modes, schemes, log, cases))
         return 0
     os.environ.setdefault("BIOFILM_JAX_CACHE", os.path.join(tempfile.gettempdir(), "biofilm_jax_stress_cache"))
     import jax

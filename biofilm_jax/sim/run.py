@@ -321,14 +321,18 @@ class Run:
                 f"a cell moved {float(new.max_move):.3g}{' l.u.' if code else ' μm'} in one step of dt = "
                 f"{dt:g}{s_} between t = {t0:g}{s_} and {t1:g}{s_} (more than {MAX_MOVE:g} R): the step is "
                 f"too large for the mechanics (or the cells overlap too much); reduce {dt_key}")
-        if self.opts.scheme.name == "euler" and int(new.events.n_rem) > 0:
+        if self.opts.scheme.name == "euler":
             # Explicit Euler on the stiff (z, n_z) mode of a cell resting on the surface is stable only
             # for dt < 2/λ, λ the largest eigenvalue of K⁻¹H (vertical friction K, surface Hessian H;
             # = 3E/η0 for a flat cell: docs/stress.md).  Above it the mode oscillates with period 2
-            # and grows until the cell leaves the surface, which quasi-3D would take for a detachment.
-            # The bound of the rest state, once per run; raised only when a cell was removed.
+            # and grows until the cell leaves the surface: quasi-3D would take it for a detachment
+            # and remove it, full 3D would keep it floating.  Raised only when a cell left the
+            # surface (removed, or off it at the chunk's end), with the bound of the rest state.
+            c, n_rem = new.cells, int(new.events.n_rem)
+            off = np.asarray(c.alive) & ~touches_surface(np.asarray(c.r), np.asarray(c.n), np.asarray(c.l),
+                                                         float(self.params.R))
             dt_max = self.__dict__.get("euler_dt_max")
-            if dt_max is None:
+            if dt_max is None and (n_rem or off.any()):
                 from ..physics.mobility import friction_coefficients
                 from ..physics.stiffness import surface_forces_and_hessian
 
@@ -342,12 +346,14 @@ class Run:
                                                              [[hzz[i], hzn[i]], [hzn[i], hnn[i]]])).real.max()
                           for i in range(2))
                 dt_max = self.euler_dt_max = 2.0 / lam if lam > 0 else math.inf
-            if dt >= dt_max:
+            if (n_rem or off.any()) and dt >= dt_max:
                 ev = new.events
+                who = (f"cell id {int(ev.rem_id[0])} was thrown off the surface at t = {float(ev.rem_t[0]):.6g}{s_}"
+                       if n_rem else f"cell id {int(np.asarray(c.id)[off][0])} was off the surface at t = {t1:g}{s_}, "
+                       "thrown up")
                 raise StepTooLargeError(
-                    f"explicit Euler is unstable at dt = {dt:g}{s_}: cell id {int(ev.rem_id[0])} was thrown off "
-                    f"the surface at t = {float(ev.rem_t[0]):.6g}{s_} by the growing oscillation of its height "
-                    f"and tilt (Euler needs dt < {dt_max:.4g}{s_}, 2/λ of a cell resting on the surface); "
+                    f"explicit Euler is unstable at dt = {dt:g}{s_}: {who} by the growing oscillation of its "
+                    f"height and tilt (Euler needs dt < {dt_max:.4g}{s_}, 2/λ of a cell resting on the surface); "
                     f"reduce {dt_key} below {dt_max:.4g}{s_} or use run.scheme = \"semi_implicit\"")
 
     def locate_blowup(self, start, n_steps: int):

@@ -65,6 +65,20 @@ def test_euler_above_its_bound_stops_naming_time_cell_and_bound(sets, dt):
         assert printed == pytest.approx(4.5036, rel=1e-3)
 
 
+def test_full3d_euler_above_its_bound_stops_too():
+    """Full 3D (configs/full3d.toml, η0 = 20 Pa·s): 2η0/(3E) = 45.04 ms (45.03 in float32), and
+    at the config's dt = 0.2 s (4.4 × the bound, a growth of |1 − λ dt| = 7.9 a step) the founder was thrown
+    up to z = 1.45 μm (its rest height is 0.768 μm) and floated there: no removal in full 3D,
+    no error, a "stable" run of cells in the air.  Now: the cell off the surface at the
+    end of the first chunk (200 steps, 40 s) stops the run."""
+    full3d = os.path.join(os.path.dirname(DEFAULT), "full3d.toml")
+    cfg = load_config(full3d, overrides=["run.scheme='euler'", "run.frame_interval_min=0.33333333333333337",
+                                         "run.t_end_min=0.6666666666666667"])
+    with pytest.raises(StepTooLargeError, match=r"cell id 0 was off the surface at t = 20 s, thrown up by the "
+                                                r"growing oscillation .* dt < 0\.0450[34] s"):
+        simulate(cfg, None, progress=False)
+
+
 def with_a_removal(run: Run):
     """(start, new): the founders' carry and the same carry with one removal logged in
     its event buffers (cell id 0 at t = 100 s), as a chunk that removed a cell leaves it."""
