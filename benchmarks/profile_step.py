@@ -4,7 +4,7 @@
 
 SCENE.npz: arrays r, n, l (μm), e.g. from ../shared/perf/make_scene.py; N: a packed disc
 of about N cells (`scenes.packed_colony`).  Prints the median ms of each piece (compile
-apart, ``block_until_ready``) and of the whole step inside a 20-step chunk.  A measuring
+apart, ``block_until_ready``; ``--clock cpu``: CPU time of all threads) and of the whole step inside a 20-step chunk.  A measuring
 tool, not a test.
 """
 
@@ -19,6 +19,10 @@ import time
 import numpy as np
 
 
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
+CLOCK = time.perf_counter
+
+
 def timed(f, *args, repeats=20):
     import jax
 
@@ -26,9 +30,9 @@ def timed(f, *args, repeats=20):
     jax.block_until_ready(out)
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         jax.block_until_ready(f(*args))
-        times.append(time.perf_counter() - t0)
+        times.append(CLOCK() - t0)
     return 1e3 * float(np.median(times)), out
 
 
@@ -39,7 +43,11 @@ def main(argv=None):
     ap.add_argument("--scheme", default="semi_implicit")
     ap.add_argument("--repeats", type=int, default=20)
     ap.add_argument("--warmup", type=int, default=100, help="untimed steps first, to relax the cells")
+    ap.add_argument("--clock", default="wall", choices=sorted(CLOCKS),
+                    help="wall time, or the process's CPU time (all threads; less sensitive to other load)")
     args = ap.parse_args(argv)
+    global CLOCK
+    CLOCK = CLOCKS[args.clock]
 
     import jax
     import jax.numpy as jnp
@@ -50,7 +58,7 @@ def main(argv=None):
     from biofilm_jax.physics.mobility import friction_coefficients
     from biofilm_jax.physics.stiffness import contact_gn_sums, surface_forces_and_hessian
     from biofilm_jax.sim import colony, schemes
-    from biofilm_jax.sim.run import Run, run_dtype
+    from biofilm_jax.sim.run import Run, capacity_at_least, run_dtype
     from biofilm_jax.sim.scenes import load_scene, packed_colony
     from biofilm_jax.sim.state import make_state
 
@@ -58,7 +66,7 @@ def main(argv=None):
     cfg = parse_config({"run": {"dtype": args.dtype, "scheme": args.scheme}})
     r, n, l = load_scene(args.scene) if args.scene.endswith(".npz") else packed_colony(int(args.scene), cfg.params)
     m = len(l)
-    cap = 1 << int(np.ceil(np.log2(m * 1.25)))
+    cap = capacity_at_least(1.25 * m)
     cells = make_state(r, n, l, float(cfg.params.alpha_mean), capacity=cap, dtype=dtype)
     carry = colony.new_carry(cells, h=cfg.run.dt, next_id=m, event_size=cap)
     run = Run(cfg, dtype, jax.random.PRNGKey(0))

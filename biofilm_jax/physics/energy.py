@@ -29,13 +29,18 @@ import math
 import jax
 import jax.numpy as jnp
 
-from .geometry import closest_parameters, segment_distance_vector
-from .safe import safe_norm, safe_unit
+from .geometry import closest_parameters_cols, closest_separation_cols
+from .safe import safe_sqrt
+from .vec import cols, cross, dot, stack, sub
 from .surface import surface_energy
 
 __all__ = [
     "pair_overlap",
+    "pair_overlap_cols",
     "pair_energy",
+    "pair_energy_cols",
+    "gather_pairs",
+    "gather_pair_cols",
     "all_pairs",
     "pair_energies",
     "pair_closest",
@@ -49,29 +54,46 @@ __all__ = [
 def pair_overlap(r_i, n_i, l_i, r_j, n_j, l_j, R, closest=None):
     """Overlap δ_ij = 2R − d_ij of two cells (μm); negative when apart (S6).
 
-    Shapes: r, n (3,), l scalar (vmap for batches); ``closest`` optional
-    precomputed closest-point parameters (see `geometry.segment_distance_vector`).
+    Shapes: r, n (..., 3), l (...) — one pair or a batch element-wise; ``closest``
+    optional precomputed closest-point parameters (see
+    `geometry.segment_distance_vector`).  The rule is `pair_overlap_cols`.
     """
-    delta_vec = segment_distance_vector(r_i, n_i, l_i, r_j, n_j, l_j, closest)
-    tiny = jnp.sqrt(jnp.finfo(delta_vec.dtype).eps) * R
-    dist2 = delta_vec @ delta_vec
-    degenerate = dist2 < tiny * tiny
-    normal = jnp.cross(n_i, n_j)
-    has_normal = normal @ normal > tiny * tiny
-    fallback = jnp.where(has_normal, safe_unit(normal), safe_unit(r_i - r_j))
-    fallback = jax.lax.stop_gradient(fallback)
-    delta_vec = jnp.where(degenerate, delta_vec + tiny * fallback, delta_vec)
-    return 2.0 * R - safe_norm(delta_vec)
+    return pair_overlap_cols(cols(r_i), cols(n_i), l_i, cols(r_j), cols(n_j), l_j, R, closest)
+
+
+def pair_overlap_cols(r_i, n_i, l_i, r_j, n_j, l_j, R, closest=None):
+    """`pair_overlap` on triples of columns (`vec`), with the degenerate-contact shift
+    of the module docstring; returns δ (...) μm."""
+    delta_vec, _, _ = closest_separation_cols(r_i, n_i, l_i, r_j, n_j, l_j, closest)
+    tiny = jnp.sqrt(jnp.finfo(jnp.result_type(delta_vec[0])).eps) * R
+    degenerate = dot(delta_vec, delta_vec) < tiny * tiny
+    normal = cross(n_i, n_j)
+    nn = dot(normal, normal)
+    has_normal = nn > tiny * tiny
+    centres = sub(r_i, r_j)
+    n_norm = jnp.where(nn > 0, jnp.sqrt(nn), 1.0)  # `safe.safe_unit`, on columns
+    cc = dot(centres, centres)
+    c_norm = jnp.where(cc > 0, jnp.sqrt(cc), 1.0)
+    fallback = tuple(jax.lax.stop_gradient(jnp.where(has_normal, a / n_norm, b / c_norm))
+                     for a, b in zip(normal, centres))
+    delta_vec = tuple(jnp.where(degenerate, d + tiny * f, d) for d, f in zip(delta_vec, fallback))
+    return 2.0 * R - safe_sqrt(dot(delta_vec, delta_vec))
 
 
 def pair_energy(r_i, n_i, l_i, r_j, n_j, l_j, params, closest=None):
     """Hertz contact energy E0 R^{1/2} δ^{5/2} of one pair (S6), pN·μm; 0 when apart.
     With ``params.Sigma0_cc`` given, minus the adhesion Sigma0_cc·πRδ of the contact.
 
-    Shapes: r, n (3,), l scalar (μm; vmap for batches); params: `Params` (R, E0);
-    ``closest`` optional (σ*, τ*) as in `pair_overlap`.  Returns a scalar.
+    Shapes: r, n (..., 3), l (...) (μm; one pair, or a batch element-wise); params:
+    `Params` (R, E0); ``closest`` optional (σ*, τ*) as in `pair_overlap`.  Returns (...).
+    The rule is `pair_energy_cols`.
     """
-    delta = pair_overlap(r_i, n_i, l_i, r_j, n_j, l_j, params.R, closest)
+    return pair_energy_cols(cols(r_i), cols(n_i), l_i, cols(r_j), cols(n_j), l_j, params, closest)
+
+
+def pair_energy_cols(r_i, n_i, l_i, r_j, n_j, l_j, params, closest=None):
+    """`pair_energy` on triples of columns (`vec`): the one implementation of S6."""
+    delta = pair_overlap_cols(r_i, n_i, l_i, r_j, n_j, l_j, params.R, closest)
     d = jnp.where(delta > 0, delta, 0.0)
     e = params.E0 * jnp.sqrt(params.R) * d * d * jnp.sqrt(d)
     if params.Sigma0_cc is None:
@@ -103,18 +125,28 @@ def gather_pairs(r, n, l, alive, pairs):
       (valid (M,) bool, (i, j) each (M,) int clamped to [0, N), and
       (r_i, n_i, l_i, r_j, n_j, l_j) with shapes (M, 3), (M, 3), (M,), ...).
     """
+    valid, ij, (ri, ni, li, rj, nj, lj) = gather_pair_cols(r, n, l, alive, pairs)
+    return valid, ij, (stack(ri), stack(ni), li, stack(rj), stack(nj), lj)
+
+
+def gather_pair_cols(r, n, l, alive, pairs):
+    """`gather_pairs` with the vectors as triples of (M,) columns (`vec`): the state
+    packed as (N, 6) rows [r, n], one row gather per end (one row scatter each in
+    ``jax.grad``), then sliced into columns."""
     N = r.shape[0]
     i, j = pairs[0], pairs[1]
     valid = (i < N) & (j < N) & (i != j)
     ic = jnp.minimum(i, N - 1)
     jc = jnp.minimum(j, N - 1)
-    finite = jnp.all(jnp.isfinite(r), -1) & jnp.all(jnp.isfinite(n), -1) & jnp.isfinite(l)
+    rows = jnp.concatenate([r, n], -1)
+    finite = jnp.all(jnp.isfinite(rows), -1) & jnp.isfinite(l)
     ok = alive & finite
     valid = valid & ok[ic] & ok[jc]
-    r = jnp.where(finite[:, None], r, 0.0)
-    n = jnp.where(finite[:, None], n, 1.0)
+    rows = jnp.where(finite[:, None], rows, jnp.asarray([0.0, 0.0, 0.0, 1.0, 1.0, 1.0], r.dtype))
     l = jnp.where(finite, l, 0.0)
-    return valid, (ic, jc), (r[ic], n[ic], l[ic], r[jc], n[jc], l[jc])
+    a, b = rows[ic], rows[jc]
+    return valid, (ic, jc), ((a[:, 0], a[:, 1], a[:, 2]), (a[:, 3], a[:, 4], a[:, 5]), l[ic],
+                             (b[:, 0], b[:, 1], b[:, 2]), (b[:, 3], b[:, 4], b[:, 5]), l[jc])
 
 
 def pair_closest(r, n, l, alive, pairs):
@@ -124,8 +156,8 @@ def pair_closest(r, n, l, alive, pairs):
     Computed once, they serve the energy (`pair_energies` with ``closest``)
     and the stiffness blocks (`stiffness.contact_gn_sums`) of the same step.
     """
-    _, _, args = gather_pairs(r, n, l, alive, pairs)
-    return jax.lax.stop_gradient(jax.vmap(closest_parameters)(*args))
+    _, _, args = gather_pair_cols(r, n, l, alive, pairs)
+    return jax.lax.stop_gradient(closest_parameters_cols(*args))
 
 
 def pair_energies(r, n, l, alive, params, pairs, closest=None):
@@ -137,12 +169,8 @@ def pair_energies(r, n, l, alive, params, pairs, closest=None):
         padding) or a dead cell masks the pair.
       closest: optional (σ*, τ*) from `pair_closest` (same r, n, l, pairs).
     """
-    valid, _, args = gather_pairs(r, n, l, alive, pairs)
-    if closest is None:
-        e = jax.vmap(pair_energy, in_axes=(0, 0, 0, 0, 0, 0, None))(*args, params)
-    else:
-        e = jax.vmap(pair_energy, in_axes=(0, 0, 0, 0, 0, 0, None, 0))(*args, params, closest)
-    return jnp.where(valid, e, 0.0)
+    valid, _, args = gather_pair_cols(r, n, l, alive, pairs)
+    return jnp.where(valid, pair_energy_cols(*args, params, closest), 0.0)
 
 
 def contact_energy(r, n, l, alive, params, pairs, closest=None):

@@ -22,9 +22,10 @@ import jax
 import jax.numpy as jnp
 
 from .safe import safe_div
+from .vec import add, cols, dot, scale, stack, sub
 
-__all__ = ["closest_parameters", "closest_separation", "segment_distance_vector", "parallel_tolerance",
-           "overlap_end_parameters"]
+__all__ = ["closest_parameters", "closest_parameters_cols", "closest_separation", "closest_separation_cols",
+           "segment_distance_vector", "parallel_tolerance", "overlap_end_parameters", "overlap_end_parameters_cols"]
 
 
 def parallel_tolerance(dtype) -> float:
@@ -41,27 +42,33 @@ def parallel_tolerance(dtype) -> float:
 def closest_parameters(r_i, n_i, l_i, r_j, n_j, l_j):
     """Parameters σ*, τ* ∈ [−1, 1] of the closest points of two segments (for d_ij of S6).
 
-    The closest points are r_i + σ* (ℓ_i/2) n_i and r_j + τ* (ℓ_j/2) n_j; one
-    pair per call (vmap for batches).
+    The closest points are r_i + σ* (ℓ_i/2) n_i and r_j + τ* (ℓ_j/2) n_j.  Batched
+    over any leading axes (the math runs on columns, `closest_parameters_cols`).
 
     Args:
-      r_i, r_j: centres, shape (3,), μm.
-      n_i, n_j: orientations, shape (3,) (unit vectors).
-      l_i, l_j: cylinder lengths, scalars, μm (may be 0).
+      r_i, r_j: centres, shape (..., 3), μm.
+      n_i, n_j: orientations, shape (..., 3) (unit vectors).
+      l_i, l_j: cylinder lengths, shape (...), μm (may be 0).
 
     Returns:
-      (σ*, τ*), dimensionless scalars, without gradient (see module docstring).
+      (σ*, τ*), dimensionless, shape (...), without gradient (see module docstring).
     """
-    a = 0.5 * l_i * n_i
-    b = 0.5 * l_j * n_j
-    d0 = r_i - r_j
-    A = a @ a
-    B = a @ b
-    C = b @ b
-    D = a @ d0
-    F = b @ d0
+    return closest_parameters_cols(cols(r_i), cols(n_i), l_i, cols(r_j), cols(n_j), l_j)
+
+
+def closest_parameters_cols(r_i, n_i, l_i, r_j, n_j, l_j):
+    """`closest_parameters` on triples of columns (`vec`): r, n triples of (...) arrays,
+    l (...) arrays; returns (σ*, τ*), each (...), without gradient."""
+    a = scale(0.5 * l_i, n_i)
+    b = scale(0.5 * l_j, n_j)
+    d0 = sub(r_i, r_j)
+    A = dot(a, a)
+    B = dot(a, b)
+    C = dot(b, b)
+    D = dot(a, d0)
+    F = dot(b, d0)
     det = A * C - B * B
-    tol = parallel_tolerance(d0.dtype)
+    tol = parallel_tolerance(jnp.result_type(d0[0]))
     generic = det > tol * A * C
 
     # Generic case: stationary point of |d0 + σa − τb|² (lines), then clamp.
@@ -84,32 +91,34 @@ def closest_parameters(r_i, n_i, l_i, r_j, n_j, l_j):
 def closest_separation(r_i, n_i, l_i, r_j, n_j, l_j, closest=None):
     """Separation of the closest points of two segments, with their arc positions.
 
-    The one implementation of the closest-point separation (the distance of
-    S6 is its norm): Δ = (r_i + s_i n_i) − (r_j + s_j n_j), with s_i = σ* ℓ_i/2,
-    s_j = τ* ℓ_j/2 the arc positions (μm from the centre) of the closest points.
-    Batched over any leading axes; the closest-point parameters carry no
-    gradient (envelope theorem, module docstring).
+    The separation Δ = (r_i + s_i n_i) − (r_j + s_j n_j), with s_i = σ* ℓ_i/2,
+    s_j = τ* ℓ_j/2 the arc positions (μm from the centre) of the closest points; the
+    distance of S6 is its norm.  Batched over any leading axes; the closest-point
+    parameters carry no gradient (envelope theorem, module docstring).  The rule
+    itself is `closest_separation_cols`.
 
     Args:
       r_i, r_j: centres, (..., 3), μm.  n_i, n_j: unit orientations, (..., 3).
       l_i, l_j: cylinder lengths, (...), μm.
       closest: optional (σ*, τ*), each (...), e.g. from `closest_parameters`
-        (vmapped) or `energy.pair_closest`; computed when omitted.
+        or `energy.pair_closest`; computed when omitted.
 
     Returns:
       (Δ (..., 3) μm, s_i (...) μm, s_j (...) μm).
     """
+    d, s_i, s_j = closest_separation_cols(cols(r_i), cols(n_i), l_i, cols(r_j), cols(n_j), l_j, closest)
+    return stack(d), s_i, s_j
+
+
+def closest_separation_cols(r_i, n_i, l_i, r_j, n_j, l_j, closest=None):
+    """The one implementation of the closest-point separation, on triples of columns
+    (`vec`): returns (Δ triple (μm), s_i, s_j (μm)), as `closest_separation`."""
     if closest is None:
-        f = closest_parameters
-        for _ in range(jnp.ndim(r_i) - 1):
-            f = jax.vmap(f)
-        closest = f(r_i, n_i, l_i, r_j, n_j, l_j)
+        closest = closest_parameters_cols(r_i, n_i, l_i, r_j, n_j, l_j)
     sigma, tau = jax.lax.stop_gradient(closest)
     s_i = 0.5 * l_i * sigma
     s_j = 0.5 * l_j * tau
-    p = r_i + jnp.expand_dims(s_i, -1) * n_i
-    q = r_j + jnp.expand_dims(s_j, -1) * n_j
-    return p - q, s_i, s_j
+    return sub(add(r_i, scale(s_i, n_i)), add(r_j, scale(s_j, n_j))), s_i, s_j
 
 
 def segment_distance_vector(r_i, n_i, l_i, r_j, n_j, l_j, closest=None):
@@ -135,12 +144,17 @@ def overlap_end_parameters(r_i, n_i, l_i, r_j, n_j, l_j):
     point is one of these two ends (or, for a twist, between them), and it jumps
     from one to the other as the pair passes through parallel (the kink of S6 that
     `stiffness.contact_kink_sums` handles).  Disjoint projections give lo = hi.
-    One pair per call (vmap for batches); no gradient (like `closest_parameters`).
+    Batched like `closest_parameters` (the rule: `overlap_end_parameters_cols`); no gradient.
     """
-    a = 0.5 * l_i * n_i
-    b = 0.5 * l_j * n_j
-    d0 = r_i - r_j
-    A, B, C, D, F = a @ a, a @ b, b @ b, a @ d0, b @ d0
+    return overlap_end_parameters_cols(cols(r_i), cols(n_i), l_i, cols(r_j), cols(n_j), l_j)
+
+
+def overlap_end_parameters_cols(r_i, n_i, l_i, r_j, n_j, l_j):
+    """`overlap_end_parameters` on triples of columns (`vec`)."""
+    a = scale(0.5 * l_i, n_i)
+    b = scale(0.5 * l_j, n_j)
+    d0 = sub(r_i, r_j)
+    A, B, C, D, F = dot(a, a), dot(a, b), dot(b, b), dot(a, d0), dot(b, d0)
     lo = jnp.clip(jnp.maximum(-1.0, safe_div(-D - jnp.abs(B), A)), -1.0, 1.0)
     hi = jnp.clip(jnp.minimum(1.0, safe_div(-D + jnp.abs(B), A)), -1.0, 1.0)
     hi = jnp.maximum(hi, lo)

@@ -34,10 +34,11 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .energy import gather_pairs
-from .geometry import closest_separation, overlap_end_parameters
+from .energy import gather_pair_cols
+from .geometry import closest_separation_cols, overlap_end_parameters_cols
 from .safe import safe_div, safe_sqrt
 from .surface import surface_energy
+from .vec import dot
 
 __all__ = ["surface_hessian_zn", "surface_forces_and_hessian", "contact_gn_blocks", "contact_gn_sums",
            "contact_kink_sums", "kink_weights", "packed_stiffness", "psd_2x2"]
@@ -116,18 +117,24 @@ def surface_forces_and_hessian(r, n, l, params):
     return -gz, -gn, hzz, hzn, hnn
 
 
-def _gn_weights(r, n, l, alive, params, pairs, closest):
+def _gn_weights_cols(r, n, l, alive, params, pairs, closest):
     """Per pair: ends (i, j) (M,), φ''(δ) of S6 (M,) pN/μm (0 if masked or apart),
-    unit separation ê (M, 3), arc positions s_i, s_j (M,) μm."""
-    valid, (ic, jc), (ri, ni, li, rj, nj, lj) = gather_pairs(r, n, l, alive, pairs)
-    d, si, sj = closest_separation(ri, ni, li, rj, nj, lj, closest)
+    unit separation ê (a triple of (M,) columns, `vec`), arc positions s_i, s_j (M,) μm."""
+    valid, (ic, jc), (ri, ni, li, rj, nj, lj) = gather_pair_cols(r, n, l, alive, pairs)
+    d, si, sj = closest_separation_cols(ri, ni, li, rj, nj, lj, closest)
     # floored, not masked: D only sets the step's stability, and ê of a d = 0 pair is moot
-    dist = jnp.sqrt(jnp.maximum(jnp.sum(d * d, -1), 1e-30))
-    e = d / dist[:, None]
+    dist = jnp.sqrt(jnp.maximum(dot(d, d), 1e-30))
+    e = tuple(dc / dist for dc in d)
     delta = 2.0 * params.R - dist
     w = 3.75 * params.E0 * jnp.sqrt(params.R) * safe_sqrt(delta)  # φ''(δ), 0 if apart
     w = jnp.where(valid, w, 0.0)
     return ic, jc, w, e, si, sj
+
+
+def _gn_weights(r, n, l, alive, params, pairs, closest):
+    """`_gn_weights_cols` with ê as an (M, 3) array."""
+    ic, jc, w, e, si, sj = _gn_weights_cols(r, n, l, alive, params, pairs, closest)
+    return ic, jc, w, jnp.stack(e, -1), si, sj
 
 
 def contact_gn_blocks(r, n, l, alive, params, pairs, closest=None, kink=False):
@@ -193,8 +200,8 @@ def contact_gn_sums(r, n, l, alive, params, pairs, closest=None, kink=False):
     zz).  18 numbers per cell and pair end instead of 36.
     """
     N = r.shape[0]
-    ic, jc, w, e, si, sj = _gn_weights(r, n, l, alive, params, pairs, closest)
-    ee = jnp.stack([e[:, a] * e[:, b] for a, b in _SYM], -1)  # (M, 6)
+    ic, jc, w, e, si, sj = _gn_weights_cols(r, n, l, alive, params, pairs, closest)
+    ee = jnp.stack([e[a] * e[b] for a, b in _SYM], -1)  # (M, 6)
     wee = w[:, None] * ee
 
     def moments(s):
@@ -210,7 +217,7 @@ def contact_gn_sums(r, n, l, alive, params, pairs, closest=None, kink=False):
 
 
 def kink_weights(r, n, l, alive, params, pairs):
-    """Per pair: ends (i, j) (M,), weight w (M,) pN/μm, and g_i, g_j (M, 3) μm of the kink term.
+    """Per pair: ends (i, j) (M,), weight w (M,) pN/μm, and g_i, g_j (triples of (M,) columns, μm) of the kink term.
 
     The two ends of the overlapping stretch (`geometry.overlap_end_parameters`,
     "lo" and "hi") give the overlaps δ_lo, δ_hi and h = δ_lo − δ_hi = d_hi − d_lo;
@@ -226,24 +233,24 @@ def kink_weights(r, n, l, alive, params, pairs):
     # contact list (division pairs come as (new slot, old slot)) gives the blocks of
     # all pairs exactly
     pairs = jnp.stack([jnp.minimum(pairs[0], pairs[1]), jnp.maximum(pairs[0], pairs[1])])
-    valid, (ic, jc), (ri, ni, li, rj, nj, lj) = gather_pairs(r, n, l, alive, pairs)
-    lo_s, lo_t, hi_s, hi_t = jax.vmap(overlap_end_parameters)(ri, ni, li, rj, nj, lj)
+    valid, (ic, jc), (ri, ni, li, rj, nj, lj) = gather_pair_cols(r, n, l, alive, pairs)
+    lo_s, lo_t, hi_s, hi_t = overlap_end_parameters_cols(ri, ni, li, rj, nj, lj)
 
     def end(sig, tau):
-        dv, si, sj = closest_separation(ri, ni, li, rj, nj, lj, (sig, tau))
-        dist = jnp.sqrt(jnp.maximum(jnp.sum(dv * dv, -1), 1e-30))
-        return dist, dv / dist[:, None], si, sj
+        dv, si, sj = closest_separation_cols(ri, ni, li, rj, nj, lj, (sig, tau))
+        dist = jnp.sqrt(jnp.maximum(dot(dv, dv), 1e-30))
+        return dist, tuple(dc / dist for dc in dv), si, sj
 
     d_lo, e_lo, si_lo, sj_lo = end(lo_s, lo_t)
     d_hi, e_hi, si_hi, sj_hi = end(hi_s, hi_t)
     h = d_hi - d_lo
-    g_i = si_hi[:, None] * e_hi - si_lo[:, None] * e_lo
-    g_j = -(sj_hi[:, None] * e_hi - sj_lo[:, None] * e_lo)
+    g_i = tuple(si_hi * a - si_lo * b for a, b in zip(e_hi, e_lo))
+    g_j = tuple(-(sj_hi * a - sj_lo * b) for a, b in zip(e_hi, e_lo))
     delta = jnp.maximum(2.0 * params.R - jnp.minimum(d_lo, d_hi), 0.0)
     slope = 2.5 * params.E0 * jnp.sqrt(params.R) * delta * safe_sqrt(delta)  # φ'(δ)
     if params.Sigma0_cc is not None:
         slope = jnp.where(delta > 0, jnp.maximum(slope - params.Sigma0_cc * jnp.pi * params.R, 0.0), 0.0)
-    sin2 = 1.0 - jnp.sum(ni * nj, -1) ** 2
+    sin2 = 1.0 - dot(ni, nj) ** 2
     taper = jnp.square(jnp.clip(1.0 - sin2 / KINK_WINDOW_SIN2, 0.0, 1.0))
     w = slope * taper / jnp.maximum(jnp.abs(h), KINK_FLOOR_R * params.R)
     return ic, jc, jnp.where(valid, w, 0.0), g_i, g_j
@@ -283,7 +290,7 @@ def contact_kink_sums(r, n, l, alive, params, pairs):
     ic, jc, w, g_i, g_j = kink_weights(r, n, l, alive, params, pairs)
 
     def outer(g):
-        return w[:, None] * jnp.stack([g[:, a] * g[:, b] for a, b in _SYM], -1)
+        return w[:, None] * jnp.stack([g[a] * g[b] for a, b in _SYM], -1)
 
     out = jnp.zeros((N, 6), r.dtype)
     return out.at[ic].add(outer(g_i)).at[jc].add(outer(g_j))

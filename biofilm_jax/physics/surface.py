@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -81,9 +82,11 @@ def _contact_quadrature(z, n_z, l, R):
     So W_q = L_c · 2 w_q/(w₁ + w₂) · ω_q, no division by n_z anywhere.
 
     Returns:
-      w: (…, 4) values of √δ at the nodes (μm^{1/2}), s: (…, 4) positions (μm),
-      W: (…, 4) weights (μm), L_c: (…,) contact length (μm), and
-      the contact interval [s_a, s_b] (…,) each, s_a ≤ s_b.
+      w: 4 arrays (…) of √δ at the nodes (μm^{1/2}), s: 4 arrays (…) of positions (μm),
+      W: 4 arrays (…) of weights (μm) — one per node, as lists of arrays of the input
+      shape (not (…, 4) arrays, whose sums over the minor axis are slow on XLA:CPU:
+      `vec`) — L_c: (…) contact length (μm), and the contact interval [s_a, s_b]
+      (…) each, s_a ≤ s_b.
     """
     d_minus, d_plus = penetration_ends(z, n_z, l, R)
     deeper_is_minus = d_minus >= d_plus
@@ -101,13 +104,14 @@ def _contact_quadrature(z, n_z, l, R):
 
     w1 = jnp.sqrt(d1_safe)
     w2 = safe_sqrt(d2, full)
-    x = jnp.asarray(_GL_X, dtype=w1.dtype)
-    om = jnp.asarray(_GL_W, dtype=w1.dtype)
-    w = w2[..., None] + (w1 - w2)[..., None] * x
-    wsum = (w1 + w2)[..., None]
-    u = L_c[..., None] * (1.0 - x) * (w1[..., None] + w) / wsum
-    s = s_e[..., None] + direction[..., None] * u
-    W = jnp.where(touching[..., None], L_c[..., None] * 2.0 * w / wsum * om, 0.0)
+    wsum = w1 + w2
+    w, s, W = [], [], []
+    for x, om in zip(_GL_X.tolist(), _GL_W.tolist()):
+        wq = w2 + (w1 - w2) * x
+        u = L_c * (1.0 - x) * (w1 + wq) / wsum
+        w.append(wq)
+        s.append(s_e + direction * u)
+        W.append(jnp.where(touching, L_c * 2.0 * wq / wsum * om, 0.0))
     s_far = s_e + direction * L_c
     s_a = jnp.minimum(s_e, s_far)
     s_b = jnp.maximum(s_e, s_far)
@@ -129,13 +133,22 @@ def contact_integrals(z, n_z, l, R):
       ``I0`` = ∫Θ(δ) ds (μm, the contact length).
     """
     w, _, W, L_c, _ = _contact_quadrature(z, n_z, l, R)
-    delta = w * w
+    delta = [wq * wq for wq in w]
     return {
-        "I2": jnp.sum(W * delta * delta, axis=-1),
-        "I32": jnp.sum(W * delta * w, axis=-1),
-        "I12": jnp.sum(W * w, axis=-1),
+        "I2": _nodes_sum(Wq * dq * dq for Wq, dq in zip(W, delta)),
+        "I32": _nodes_sum(Wq * dq * wq for Wq, dq, wq in zip(W, delta, w)),
+        "I12": _nodes_sum(Wq * wq for Wq, wq in zip(W, w)),
         "I0": L_c,
     }
+
+
+def _nodes_sum(terms):
+    """Σ over the quadrature nodes, left to right (the order of a sum over a (…, 4) axis)."""
+    terms = list(terms)
+    out = terms[0]
+    for t in terms[1:]:
+        out = out + t
+    return out
 
 
 def surface_energy_terms(r, n, l, params):
@@ -197,13 +210,15 @@ def area_moments(r, n, l, R):
     sin2 = n_z * n_z
     cos2 = 1.0 - sin2
     w, s, W, _, (s_a, s_b) = _contact_quadrature(r[..., 2], n_z, l, R)
-    cyl = [jnp.sum(W * w * s**j, axis=-1) for j in range(3)]
+    cyl = [_nodes_sum(Wq * wq * sq**j for Wq, wq, sq in zip(W, w, s)) for j in range(3)]
     # Θ term: ∫_{s_a}^{s_b} s^j ds, closed form.
     sph = [(s_b ** (j + 1) - s_a ** (j + 1)) / (j + 1) for j in range(3)]
-    return jnp.stack(
-        [jnp.sqrt(R) * cos2 * c + math.pi * R * sin2 * p for c, p in zip(cyl, sph)],
-        axis=-1,
-    )
+    # the barrier materialises the three columns once (one multi-output loop): without it
+    # XLA:CPU fuses the whole quadrature into the loop of every consumer's output element
+    # (the stack here, the (N, 3, 3) friction of `mobility`), computing it 3–9 times over
+    moments = jax.lax.optimization_barrier(
+        [jnp.sqrt(R) * cos2 * c + math.pi * R * sin2 * p for c, p in zip(cyl, sph)])
+    return jnp.stack(moments, axis=-1)
 
 
 #: A cell is *vertical* when |n_z| exceeds this (the seed's convention, Supplementary

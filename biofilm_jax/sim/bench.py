@@ -64,7 +64,7 @@ def bench(sizes=(100, 1000, 5000), dtypes=("float32", "float64"), schemes=("semi
 
     The cells are a packed disc of about each of ``sizes`` cells (`scenes.packed_colony`),
     or, with ``scene`` = (r, n, l) (`scenes.load_scene`), exactly those cells (sizes
-    ignored).  They start at capacity ~1.25 × M (a power of two), in the config's
+    ignored).  They start at the capacity bucket ≥ 1.25 × M (`run.capacity_at_least`), in the config's
     default parameters of ``mode`` (growth and division included, as in a run).
     ``warmup`` untimed steps relax the cells first; a timed chunk of ``steps`` steps
     is one frame of the default run (150 steps of 2 s), which starts, as in a run, with
@@ -109,7 +109,7 @@ def _bench_row(n_cells, scene, dtype_name, scheme, mode, dt, steps, repeats, war
     from ..config import parse_config
     from ..errors import SimulationError
     from .colony import new_carry
-    from .run import Run
+    from .run import Run, capacity_at_least
     from .scenes import packed_colony
     from .state import make_state
 
@@ -120,7 +120,7 @@ def _bench_row(n_cells, scene, dtype_name, scheme, mode, dt, steps, repeats, war
         dt = float(cfg.run.dt)
         r, n, l = scene if scene is not None else packed_colony(n_cells, cfg.params)
         m = len(l)
-        cap = 1 << int(np.ceil(np.log2(m * 1.25)))
+        cap = capacity_at_least(1.25 * m)  # the capacity a run holding m cells would have
         state = make_state(r, n, l, float(cfg.params.alpha_mean), capacity=cap, dtype=dtype)
         carry = new_carry(state, h=cfg.run.dt, next_id=m, event_size=cap)
         run = Run(cfg, dtype, jax.random.PRNGKey(0))
