@@ -108,14 +108,38 @@ def summarize_cells(cells: dict, R: float) -> dict:
             "vertical_fraction": float(vertical.sum() / ns) if ns else 0.0}
 
 
+#: Relative steps of the cell capacity within each doubling from 1,024 slots up (`capacity_at_least`).
+CAPACITY_STEPS = (1.0, 1.25, 1.5, 1.75)
+
+
+def capacity_at_least(n: float) -> int:
+    """The smallest capacity bucket ≥ n: 64, 256, 1,024 (×4 while small: each new
+    capacity costs a compile), then 1,024·2^k × `CAPACITY_STEPS` (1,280, 1,536, 1,792,
+    2,048, 2,560, …).
+
+    Every per-cell and per-pair term of the step runs over all slots, dead ones
+    included, so the step's cost is that of its capacity: with ×2 growth a colony ran
+    in 50–100 % full arrays, with these buckets in 80–100 %, at the price of up to
+    four compiles per doubling instead of one (a default 10-h run still has four).
+    """
+    cap = 64
+    while cap < n and cap < 1024:
+        cap *= 4
+    if cap >= n:
+        return cap
+    base = 1024
+    while True:
+        for f in CAPACITY_STEPS:
+            if base * f >= n:
+                return int(base * f)
+        base *= 2
+
+
 def _grown_capacity(capacity: int, n_alive: int, small_factor: int = 4) -> int:
-    """The next cell capacity: × small_factor while small (each new capacity costs a
-    compile), ×2 from 1,024 slots, and at least twice the live cells."""
-    grow = lambda c: small_factor * c if c < 1024 else 2 * c  # noqa: E731
-    cap = grow(capacity)
-    while cap < 2 * n_alive:
-        cap = grow(cap)
-    return cap
+    """The next cell capacity: the bucket after ``capacity`` (`capacity_at_least`;
+    ×``small_factor`` below 1,024 slots), and at least 1.25 × the live cells."""
+    cap = small_factor * capacity if capacity < 1024 else capacity_at_least(capacity + 1)
+    return max(cap, capacity_at_least(1.25 * n_alive))
 
 
 class Run:
