@@ -1,6 +1,7 @@
 """The agent-based model's physics, S1–S17: pure jax.numpy functions, no host code.
 
   safe       NaN-safe sqrt, division, norm (mask before the op: finite gradients)
+  vec        3-vectors as triples of columns (the per-pair math of the step, fused on XLA:CPU)
   geometry   closest points of centre-line segments
   surface    cell–surface repulsion and adhesion S7–S11 (exact integrals)
   energy     total energy S16; forces and torques by jax.grad
