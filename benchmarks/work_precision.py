@@ -114,10 +114,13 @@ def _run_file(out, scheme, dt, seed):
     return os.path.join(out, "stats", f"{scheme.replace(':', '_')}_dt{dt:g}_s{seed}.h5")
 
 
-def statistics(out: str, seeds: int, t_end_h: float) -> None:
+def statistics(out: str, seeds: int, t_end_h: float, only=None) -> None:
+    """The (b) runs not yet on disk; ``only``: a list of "scheme@dt" to run (default all)."""
     os.makedirs(os.path.join(out, "stats"), exist_ok=True)
     exe = os.path.join(os.path.dirname(sys.executable), "biofilm-jax")
     for scheme, dt in [STATS[k] for k in STATS_ORDER]:
+        if only and f"{scheme}@{dt:g}" not in only:
+            continue
         for seed in range(seeds):
             f = _run_file(out, scheme, dt, seed)
             if os.path.exists(f + ".done"):
@@ -252,12 +255,13 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--t-end-h", type=float, default=None, help="default: 3 h (a), 10 h (b)")
     ap.add_argument("--figure", default=None)
+    ap.add_argument("--only", default=None, help="statistics: comma-separated scheme@dt to run, e.g. euler@0.5")
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
     if args.study == "trajectories":
         trajectories(args.out, args.t_end_h or 3.0)
     elif args.study == "statistics":
-        statistics(args.out, args.seeds, args.t_end_h or 10.0)
+        statistics(args.out, args.seeds, args.t_end_h or 10.0, args.only.split(",") if args.only else None)
     else:
         report(args.out, args.seeds, args.figure)
 
