@@ -31,7 +31,7 @@ blocks), no N×N matrix; the preconditioner is `SemiImplicit`'s per-cell solve
 spanning the plane ⊥ n_i).  The iterates stay in the constrained space (x, p are images of
 P⁻¹), where the operator Bᵀ(M/dt + K)B is SPD; the normal parts of the residual's n-rows
 are never used (P⁻¹ projects them out).  The first iterate is P⁻¹f, `SemiImplicit`'s step.
-Convergence: the preconditioned residual ‖r‖_{P⁻¹} ≤ tol · ‖f‖_{P⁻¹} (unit-free: forces
+Convergence: the preconditioned residual ‖r‖_{P⁻¹} ≤ tol · ‖f‖_{P⁻¹} (tol ≥ 1e3·eps) (unit-free: forces
 pN and generalized forces pN·μm are weighted by the mobility), within ``max_iter``
 iterations, else the step is reported ``failed`` (the colony step's ``Status.SUBSTEPS``).
 
@@ -133,7 +133,8 @@ def coupled_solve(F, G, cells, K, D, coupling, dt, tol, max_iter):
       F, G: (N, 3) forces (pN) and generalized forces (pN·μm); cells: `CellState`;
       K: (N, 3, 3) friction moments; D: per-cell stiffness accessor; coupling: from
       `pair_coupling`; dt: s; tol: relative tolerance of the preconditioned residual;
-      max_iter: int, CG iterations allowed.
+      max_iter: int, CG iterations allowed.  The tolerance is floored at 1e3·eps of the
+      dtype (1.2e-4 in float32, 2.2e-13 in float64), where CG's residual stagnates.
 
     Returns:
       (Δr, Δn, iterations int32, converged bool); Δn ⊥ n, zero in dead slots.
@@ -163,6 +164,9 @@ def coupled_solve(F, G, cells, K, D, coupling, dt, tol, max_iter):
     res = axpy(-1.0, apply(x), b)
     z = precond(res)
     rz = dot(res, z)
+    # the recursive residual of CG stagnates near eps·cond: a tolerance below 1e3·eps (1.2e-4
+    # in float32) would spend max_iter iterations and then report a failure
+    tol = jnp.maximum(tol, 1e3 * jnp.finfo(F.dtype).eps)
     goal = tol * tol * scale
 
     def cond(st):
@@ -209,6 +213,11 @@ class Coupled(Scheme):
     surface: str = "clip"
     name: ClassVar[str] = "coupled"
     order: ClassVar[int] = 1
+
+    # read by run.py's present Status.SUBSTEPS message (written for `Adaptive`); not fields,
+    # so that the config's run.tol / run.max_substeps are not passed in by `scheme_named`
+    tol = property(lambda self: self.cg_tol)
+    max_substeps = property(lambda self: self.max_iter)
 
     def advance(self, cells, ps, params, dt, h, noise=None) -> Advance:
         ps, pairs = ps.refresh(cells, params)
