@@ -348,12 +348,13 @@ def frames_written(out: str) -> int:
         return 0
 
 
-def wait_for_chunks(p, out: str, timeout: float = 900.0) -> float:
-    """Wait until the run ``p`` writing ``out`` has written a frame after frame 0 (start-up
-    and compile done); the time that took (s), or -1 if the process ended first."""
+def wait_for_chunks(p, out: str, timeout: float = 900.0, frames: int = 2) -> float:
+    """Wait until the run ``p`` writing ``out`` has written ``frames`` frames (2: a frame
+    after frame 0, start-up and compile done); the time that took (s), or -1 if the
+    process ended first."""
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < timeout and p.poll() is None:
-        if os.path.exists(out) and frames_written(out) >= 2:
+        if os.path.exists(out) and frames_written(out) >= frames:
             return time.perf_counter() - t0
         time.sleep(0.05)
     return -1.0
@@ -370,9 +371,13 @@ def timed_reference(config: str, sets: list, ref: str) -> float:
 
 def kill_trial(config: str, sets: list, ref: str, workdir: str, rng: random.Random, sig: int,
                start_delay: float, span: float) -> dict:
-    """One run killed by ``sig`` at a random moment of its chunks (uniform over the
-    reference's ``span`` s after its first chunk), then read and resumed; start_delay < 0:
-    at a random moment up to |start_delay| s after the start (start-up, compile, frame 0)."""
+    """One run killed by ``sig`` at a random moment of its chunks, then read and resumed:
+    after a frame drawn uniformly from the reference's 2 … n − 1 (``span``: the reference's
+    writing time, s, so span/n ≈ one chunk and its write), plus a random part of one
+    chunk's time — a moment counted in frames, not in seconds, so that it lands inside the
+    run however loaded the machine (drawn over ``span`` s, 27 of the 50 files killed in the
+    long run already held every frame); start_delay < 0: at a random moment up to
+    |start_delay| s after the start (start-up, compile, frame 0)."""
     from biofilm_jax.errors import RunFileError
     from biofilm_jax.io import RunFile
 
@@ -384,8 +389,9 @@ def kill_trial(config: str, sets: list, ref: str, workdir: str, rng: random.Rand
     if start_delay < 0:
         time.sleep(rng.uniform(0, -start_delay))
     else:
-        wait_for_chunks(p, out)
-        time.sleep(rng.uniform(0, span))
+        n_ref = RunFile(ref).n_frames
+        wait_for_chunks(p, out, frames=rng.randint(2, max(2, n_ref - 1)))
+        time.sleep(rng.uniform(0, span / max(1, n_ref - 1)))
     finished = p.poll() is not None
     p.send_signal(sig)
     _, err = p.communicate(timeout=120)
@@ -748,7 +754,8 @@ def main(argv=None) -> int:
           f"stability {tallies['stability']}  ({t1 - t0:.0f} s)")
     print(f"damaged files x commands: {tallies['files']}  ({t2 - t1:.0f} s)")
     print(f"kills {k['kills']} / files readable {k['readable']} / frames so far identical "
-          f"{k['prefix_identical']} / resumes identical {k['resumed_identical']}  ({t3 - t2:.0f} s)")
+          f"{k['prefix_identical']} / resumes identical {k['resumed_identical']} / came after the run ended "
+          f"{k.get('finished_first', 0)}  ({t3 - t2:.0f} s)")
     print(f"disk full ({disk['how']}): {disk['outcome']}, file intact up to frame {disk.get('frames')}: "
           f"{disk.get('intact')}: {disk['stderr'].splitlines()[-1] if disk['stderr'] else ''}  ({t4 - t3:.0f} s)")
     print(f"cells lost {tallies['cells_lost']}; tracebacks/hangs/unnamed errors {tb}; wall {t4 - t0:.0f} s "
