@@ -322,8 +322,8 @@ class Run:
             if pairs_over:
                 self.pairs_per_slot *= 2
             self.allocate(self._carries(starts))
-        else:  # Status.CONTACT_LIST
-            self.contacts_per_slot *= 2
+        else:  # Status.CONTACT_LIST: ×1.5 (4, 6, 9, …): the pair terms run over every entry
+            self.contacts_per_slot = math.ceil(1.5 * self.contacts_per_slot)
         return starts
 
     def check(self, start, new, n_steps: int):
