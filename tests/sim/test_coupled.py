@@ -8,6 +8,7 @@ pair overlaps, a dense solve of the constrained linear system, a fine-dt referen
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from biofilm_jax.errors import Status
 from biofilm_jax.params import default_params
@@ -92,6 +93,7 @@ def test_isolated_cells_step_exactly_as_semi_implicit():
         assert int(k) == 0 and bool(ok)
 
 
+@pytest.mark.slow  # compiles the coupled colony step; the suite's time budget (run with -m slow)
 def test_isolated_founder_through_the_colony_step_as_semi_implicit():
     """The same through `colony.simulate_dense` (growth included), 60 steps of 2 s."""
     c = make_state([[0, 0, Z_REST + 0.01]], [[1, 0, 0.02]], [1.2], 1e-4, capacity=2, dtype=np.float64)
@@ -203,6 +205,7 @@ def march(c, scheme, params, dt, n_steps):
 LIFTED = ([[0, 0, 0.78], [0.3, 1.35, Z_REST]], [[1, 0, -0.04], [1, 0, 0]], [1.065, 2.0])
 
 
+@pytest.mark.slow  # compiles the coupled colony step; the suite's time budget (run with -m slow)
 def test_lifted_cell_the_failure_is_the_clipped_surface_mode_not_the_coupling():
     """η0/η1 = 1e-7, dt = 2 s.  Cell A's surface Hessian in (z, n_z) (S8–S11, by
     ``jax.hessian`` here) has a negative eigenvalue λ₋; `SemiImplicit` clips it to 0, so that
@@ -228,6 +231,7 @@ def test_lifted_cell_the_failure_is_the_clipped_surface_mode_not_the_coupling():
     assert float(jnp.max(jnp.abs(coarse.r - ref.r))) < 0.02  # μm, after 20 s
 
 
+@pytest.mark.slow  # compiles the coupled colony step; the suite's time budget (run with -m slow)
 def test_first_order_convergence_of_two_pushed_cells():
     """Two flat cells pushed together side by side (overlap 0.25 μm), η0/η1 = 1e-7: the
     error at t = 8 s against dt = 1/64 s falls as dt¹ (fitted slope of log error against
@@ -256,6 +260,7 @@ def test_unconverged_cg_is_a_failed_step_and_a_status_bit(rng):
     assert int(out.status) & Status.SUBSTEPS
 
 
+@pytest.mark.slow  # compiles the coupled colony step; the suite's time budget (run with -m slow)
 def test_jvp_through_the_solve(rng):
     """Forward mode through the while loop: d(Δr)/dt by jvp equals the central difference."""
     params = low_eta0()
