@@ -47,7 +47,8 @@ def checkpoint(carry, run) -> tuple[dict, dict]:
     arrays.update(run.grid.to_arrays())
     attrs = {"t": float(carry.t), "next_id": int(carry.next_id), "n_removed": int(carry.n_removed),
              "n_divisions": int(carry.n_divisions), "event_size": int(carry.events.div_t.shape[0]),
-             "h": float(carry.h), "n_substeps": int(carry.n_substeps)}
+             "h": float(carry.h), "n_substeps": int(carry.n_substeps), "t0": float(carry.t0),
+             "steps": int(carry.steps)}
     attrs.update({name: int(getattr(run, name)) for name in BUFFER_SIZES})
     return arrays, attrs
 
@@ -61,4 +62,5 @@ def restore(arrays: dict, attrs: dict, dtype, dt: float):
                          for k in FRAME_FIELDS + ("alive",)})
     return new_carry(cells, h=attrs.get("h", dt), t=attrs["t"], next_id=attrs["next_id"],
                      n_removed=attrs["n_removed"], n_divisions=attrs["n_divisions"],
-                     n_substeps=attrs.get("n_substeps", 0), event_size=int(attrs["event_size"]))
+                     n_substeps=attrs.get("n_substeps", 0), event_size=int(attrs["event_size"]),
+                     t0=attrs.get("t0"), steps=int(attrs.get("steps", 0)))  # (older checkpoints: from t)

@@ -122,7 +122,9 @@ class SimCarry:
     """Everything that evolves: cells, clock and counters, event buffers, status."""
 
     cells: CellState
-    t: Any            # simulated time, s
+    t: Any            # simulated time, s: t0 + steps·dt (not a running sum: no drift of the clock)
+    t0: Any           # the time the step count starts from (0, or a checkpoint's t)
+    steps: Any        # int32: steps since t0
     next_id: Any      # int32: the id the next newborn cell gets
     n_removed: Any    # int32: cells removed so far (quasi-3D)
     n_divisions: Any  # int32: divisions so far
@@ -134,14 +136,16 @@ class SimCarry:
 
 
 def new_carry(cells: CellState, *, h, t=0.0, next_id=None, n_removed=0, n_divisions=0, n_substeps=0,
-              event_size: int | None = None) -> SimCarry:
+              event_size: int | None = None, t0=None, steps=0) -> SimCarry:
     """A carry for ``cells`` with empty event buffers (default size: the capacity, at
-    least 64) and a clear status; ``next_id`` defaults to one past the largest id."""
+    least 64) and a clear status; ``next_id`` defaults to one past the largest id; the
+    clock counts ``steps`` from ``t0`` (default: from t)."""
     dtype = cells.r.dtype
     if next_id is None:
         next_id = int(jnp.max(cells.id)) + 1
     size = max(64, cells.capacity) if event_size is None else int(event_size)
-    return SimCarry(cells=cells, t=jnp.asarray(t, dtype), next_id=jnp.int32(next_id),
+    return SimCarry(cells=cells, t=jnp.asarray(t, dtype), t0=jnp.asarray(t if t0 is None else t0, dtype),
+                    steps=jnp.int32(steps), next_id=jnp.int32(next_id),
                     n_removed=jnp.int32(n_removed), n_divisions=jnp.int32(n_divisions),
                     status=jnp.int32(0), max_move=jnp.asarray(0.0, dtype), events=empty_events(size, dtype),
                     h=jnp.asarray(h, dtype), n_substeps=jnp.int32(n_substeps))
@@ -250,7 +254,10 @@ def colony_step(carry: SimCarry, ps, params, dt, key, opts: StepOptions):
     else:
         adv = opts.scheme.advance(c, ps, params, dt, carry.h)
     r, n, ps = adv.r, adv.n, adv.ps
-    t = carry.t + dt
+    # the clock as t0 + k·dt, not t + dt: a float32 running sum drifts (at dt = 1e-3 s it ran
+    # 2 % slow from t = 512 s and stopped at 32,768 s, where dt is below half an ulp)
+    steps = carry.steps + 1
+    t = carry.t0 + steps.astype(carry.t.dtype) * dt
     ev = carry.events
     status = carry.status | jnp.where(adv.failed, jnp.int32(Status.SUBSTEPS), jnp.int32(0))
     alive, n_removed = c.alive, carry.n_removed
@@ -278,7 +285,7 @@ def colony_step(carry: SimCarry, ps, params, dt, key, opts: StepOptions):
     # most steps divide no cell: skip the slot search, the id-keyed draws and the pair update
     any_dividing = any_member(jnp.any(alive & (l >= params.l_div)), opts.batch_axis)
     cells, ev, ps, n_new, div_status = jax.lax.cond(any_dividing, divide, no_division, ev, ps)
-    return SimCarry(cells=cells, t=t, next_id=carry.next_id + 2 * n_new, n_removed=n_removed,
+    return SimCarry(cells=cells, t=t, t0=carry.t0, steps=steps, next_id=carry.next_id + 2 * n_new, n_removed=n_removed,
                     n_divisions=carry.n_divisions + n_new, status=status | div_status,
                     max_move=jnp.maximum(carry.max_move, jnp.max(jnp.where(alive, adv.move, 0.0))), events=ev, h=adv.h,
                     n_substeps=carry.n_substeps + adv.n_attempts), ps
