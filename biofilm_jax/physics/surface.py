@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import math
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -210,15 +209,17 @@ def area_moments(r, n, l, R):
     sin2 = n_z * n_z
     cos2 = 1.0 - sin2
     w, s, W, _, (s_a, s_b) = _contact_quadrature(r[..., 2], n_z, l, R)
-    cyl = [_nodes_sum(Wq * wq * sq**j for Wq, wq, sq in zip(W, w, s)) for j in range(3)]
+    # summed over a (…, 4) node axis, not node by node as in `contact_integrals`: the
+    # reduction is a fusion boundary, and without it XLA:CPU fused the whole quadrature
+    # into the loop of every element of the (N, 3, 3) friction (`mobility`), 2.5× slower
+    w, s, W = (jnp.stack(x, -1) for x in (w, s, W))
+    cyl = [jnp.sum(W * w * s**j, axis=-1) for j in range(3)]
     # Θ term: ∫_{s_a}^{s_b} s^j ds, closed form.
     sph = [(s_b ** (j + 1) - s_a ** (j + 1)) / (j + 1) for j in range(3)]
-    # the barrier materialises the three columns once (one multi-output loop): without it
-    # XLA:CPU fuses the whole quadrature into the loop of every consumer's output element
-    # (the stack here, the (N, 3, 3) friction of `mobility`), computing it 3–9 times over
-    moments = jax.lax.optimization_barrier(
-        [jnp.sqrt(R) * cos2 * c + math.pi * R * sin2 * p for c, p in zip(cyl, sph)])
-    return jnp.stack(moments, axis=-1)
+    return jnp.stack(
+        [jnp.sqrt(R) * cos2 * c + math.pi * R * sin2 * p for c, p in zip(cyl, sph)],
+        axis=-1,
+    )
 
 
 #: A cell is *vertical* when |n_z| exceeds this (the seed's convention, Supplementary
