@@ -131,12 +131,6 @@ def _gn_weights_cols(r, n, l, alive, params, pairs, closest):
     return ic, jc, w, e, si, sj
 
 
-def _gn_weights(r, n, l, alive, params, pairs, closest):
-    """`_gn_weights_cols` with ê as an (M, 3) array."""
-    ic, jc, w, e, si, sj = _gn_weights_cols(r, n, l, alive, params, pairs, closest)
-    return ic, jc, w, jnp.stack(e, -1), si, sj
-
-
 def contact_gn_blocks(r, n, l, alive, params, pairs, closest=None, kink=False):
     """Σ_j φ''(δ_ij) u_i u_iᵀ per cell, u_i = (ê, s_i ê) (Gauss–Newton of S6), plus
     (``kink``) the near-parallel kink term of `contact_kink_sums` on the n–n block.
@@ -223,7 +217,7 @@ def kink_weights(r, n, l, alive, params, pairs):
     "lo" and "hi") give the overlaps δ_lo, δ_hi and h = δ_lo − δ_hi = d_hi − d_lo;
     g_i = ∂h/∂n_i = s_hi ê_hi − s_lo ê_lo and g_j = ∂h/∂n_j = −(t_hi ê_hi − t_lo ê_lo)
     at fixed end parameters (ê the unit separation, s, t the arc positions, as in
-    `_gn_weights`); w = φ'(δ) τ(θ)/max(|h|, `KINK_FLOOR_R`·R) with φ'(δ) =
+    `_gn_weights_cols`); w = φ'(δ) τ(θ)/max(|h|, `KINK_FLOOR_R`·R) with φ'(δ) =
     (5/2) E0 R^{1/2} δ^{3/2} (minus the adhesion Σ_cc πR, clipped at 0) at
     δ = 2R − min(d_lo, d_hi), and τ(θ) = (1 − sin²θ/`KINK_WINDOW_SIN2`)₊² a taper
     in the angle θ between the cells (crossing cells have no such kink).
