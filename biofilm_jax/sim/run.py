@@ -179,6 +179,7 @@ class Run:
         # the next capacity's chunk compiled in the background (`compile_ahead`); opt-in,
         # with BIOFILM_JAX_COMPILE_AHEAD=1
         self.ahead = CompileAhead() if os.environ.get("BIOFILM_JAX_COMPILE_AHEAD", "0") == "1" else None
+        self.euler_dt_max = None    # explicit Euler's stability bound 2/λ (s), computed when first needed (`check`)
 
     # --- the first carry -------------------------------------------------------
     def founder_capacity(self) -> int:
@@ -355,7 +356,7 @@ class Run:
             c, n_rem = new.cells, int(new.events.n_rem)
             off = np.asarray(c.alive) & ~touches_surface(np.asarray(c.r), np.asarray(c.n), np.asarray(c.l),
                                                          float(self.params.R))
-            dt_max = self.__dict__.get("euler_dt_max")
+            dt_max = self.euler_dt_max
             if dt_max is None and (n_rem or off.any()):
                 from ..physics.mobility import friction_coefficients
                 from ..physics.stiffness import surface_forces_and_hessian
