@@ -40,7 +40,7 @@ from .safe import safe_div, safe_sqrt
 from .surface import surface_energy
 from .vec import dot
 
-__all__ = ["surface_hessian_zn", "surface_forces_and_hessian", "contact_gn_blocks", "contact_gn_sums",
+__all__ = ["surface_hessian_zn", "surface_forces_and_hessian", "surface_forces_and_raw_hessian", "contact_gn_weights", "contact_gn_blocks", "contact_gn_sums",
            "contact_kink_sums", "kink_weights", "packed_stiffness", "psd_2x2"]
 
 #: sin² of the angle between two cells beyond which no kink stiffness is added (30°).
@@ -105,6 +105,14 @@ def surface_forces_and_hessian(r, n, l, params):
     Shapes: r, n (N, 3); l (N,).  Returns (F_z, G_z, h_zz, h_zn, h_nn), each
     (N,): pN, pN·μm, pN/μm, pN, pN·μm.
     """
+    Fz, Gz, hzz, hzn, hnn = surface_forces_and_raw_hessian(r, n, l, params)
+    hzz, hzn, hnn = psd_2x2(hzz, hzn, hnn)
+    return Fz, Gz, hzz, hzn, hnn
+
+
+def surface_forces_and_raw_hessian(r, n, l, params):
+    """`surface_forces_and_hessian` without the PSD clipping: (F_z, G_z, h_zz, h_zn, h_nn),
+    each (N,), the (z, n_z) Hessian as it is (indefinite where a cell's end is lifted)."""
     def grad_zn(z, nz):
         return jax.grad(lambda z, nz: jnp.sum(surface_energy(r.at[:, 2].set(z), n.at[:, 2].set(nz), l, params)),
                         argnums=(0, 1))(z, nz)
@@ -113,11 +121,10 @@ def surface_forces_and_hessian(r, n, l, params):
     one, zero = jnp.ones_like(l), jnp.zeros_like(l)
     hzz, _ = lin(one, zero)   # ∂(g_z, g_n)/∂z
     hzn, hnn = lin(zero, one)  # ∂(g_z, g_n)/∂n_z; h_nz = h_zn up to round-off (not used)
-    hzz, hzn, hnn = psd_2x2(hzz, hzn, hnn)
     return -gz, -gn, hzz, hzn, hnn
 
 
-def _gn_weights_cols(r, n, l, alive, params, pairs, closest):
+def contact_gn_weights(r, n, l, alive, params, pairs, closest):
     """Per pair: ends (i, j) (M,), φ''(δ) of S6 (M,) pN/μm (0 if masked or apart),
     unit separation ê (a triple of (M,) columns, `vec`), arc positions s_i, s_j (M,) μm."""
     valid, (ic, jc), (ri, ni, li, rj, nj, lj) = gather_pair_cols(r, n, l, alive, pairs)
@@ -194,7 +201,7 @@ def contact_gn_sums(r, n, l, alive, params, pairs, closest=None, kink=False):
     zz).  18 numbers per cell and pair end instead of 36.
     """
     N = r.shape[0]
-    ic, jc, w, e, si, sj = _gn_weights_cols(r, n, l, alive, params, pairs, closest)
+    ic, jc, w, e, si, sj = contact_gn_weights(r, n, l, alive, params, pairs, closest)
     ee = jnp.stack([e[a] * e[b] for a, b in _SYM], -1)  # (M, 6)
     wee = w[:, None] * ee
 
@@ -217,7 +224,7 @@ def kink_weights(r, n, l, alive, params, pairs):
     "lo" and "hi") give the overlaps δ_lo, δ_hi and h = δ_lo − δ_hi = d_hi − d_lo;
     g_i = ∂h/∂n_i = s_hi ê_hi − s_lo ê_lo and g_j = ∂h/∂n_j = −(t_hi ê_hi − t_lo ê_lo)
     at fixed end parameters (ê the unit separation, s, t the arc positions, as in
-    `_gn_weights_cols`); w = φ'(δ) τ(θ)/max(|h|, `KINK_FLOOR_R`·R) with φ'(δ) =
+    `contact_gn_weights`); w = φ'(δ) τ(θ)/max(|h|, `KINK_FLOOR_R`·R) with φ'(δ) =
     (5/2) E0 R^{1/2} δ^{3/2} (minus the adhesion Σ_cc πR, clipped at 0) at
     δ = 2R − min(d_lo, d_hi), and τ(θ) = (1 − sin²θ/`KINK_WINDOW_SIN2`)₊² a taper
     in the angle θ between the cells (crossing cells have no such kink).

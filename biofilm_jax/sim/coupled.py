@@ -57,12 +57,9 @@ from typing import ClassVar
 import jax
 import jax.numpy as jnp
 
-from ..physics.energy import gather_pairs, pair_closest
-from ..physics.geometry import closest_separation
+from ..physics.energy import pair_closest
 from ..physics.mobility import friction_matrix, implicit_solve
-from ..physics.safe import safe_sqrt
-from ..physics.stiffness import packed_stiffness, psd_2x2
-from ..physics.surface import surface_energy
+from ..physics.stiffness import contact_gn_weights, packed_stiffness, psd_2x2, surface_forces_and_raw_hessian
 from .schemes import Advance, Scheme, _moved, _terms
 
 __all__ = ["Coupled", "pair_coupling", "coupling_product", "block_matrices", "coupled_solve"]
@@ -74,14 +71,8 @@ def pair_coupling(cells, pairs, params):
     points of `energy.pair_closest`: the Gauss–Newton data of `stiffness.contact_gn_sums`,
     whose diagonal blocks Σ φ'' u_i u_iᵀ they reproduce (tests)."""
     r, n, l, alive = cells.r, cells.n, cells.l, cells.alive
-    closest = pair_closest(r, n, l, alive, pairs)
-    valid, (ic, jc), (ri, ni, li, rj, nj, lj) = gather_pairs(r, n, l, alive, pairs)
-    d, si, sj = closest_separation(ri, ni, li, rj, nj, lj, closest)
-    # floored, not masked, as in `stiffness`: ê of a d = 0 pair only sets the step's stability
-    dist = jnp.sqrt(jnp.maximum(jnp.sum(d * d, -1), 1e-30))
-    delta = 2.0 * params.R - dist
-    w = 3.75 * params.E0 * jnp.sqrt(params.R) * safe_sqrt(delta)  # φ''(δ), 0 if apart
-    return ic, jc, jnp.where(valid, w, 0.0), d / dist[:, None], si, sj
+    ic, jc, w, e, si, sj = contact_gn_weights(r, n, l, alive, params, pairs, pair_closest(r, n, l, alive, pairs))
+    return ic, jc, w, jnp.stack(e, -1), si, sj  # the weights of the diagonal blocks, ê as (M, 3)
 
 
 def surface_hessian_abs(cells, params):
@@ -91,14 +82,7 @@ def surface_hessian_abs(cells, params):
     negative eigenvalue to 0 instead, which leaves a concave surface mode explicit."""
     r, n, l = cells.r, cells.n, cells.l
 
-    def grad_zn(z, nz):
-        return jax.grad(lambda z, nz: jnp.sum(surface_energy(r.at[:, 2].set(z), n.at[:, 2].set(nz), l, params)),
-                        argnums=(0, 1))(z, nz)
-
-    _, lin = jax.linearize(grad_zn, r[:, 2], n[:, 2])
-    one, zero = jnp.ones_like(l), jnp.zeros_like(l)
-    hzz, _ = lin(one, zero)
-    hzn, hnn = lin(zero, one)
+    _, _, hzz, hzn, hnn = surface_forces_and_raw_hessian(r, n, l, params)
     plus, minus = psd_2x2(hzz, hzn, hnn), psd_2x2(-hzz, -hzn, -hnn)
     return tuple(jnp.where(cells.alive, a + b, 0.0) for a, b in zip(plus, minus))
 
