@@ -93,6 +93,9 @@ def test_ctrl_c_during_a_write_waits_for_the_write(tmp_path):
 
     path = str(tmp_path / "w.h5")
     w = RunWriter(path, {"mode": "quasi3d"})
+    # Python's own Ctrl-C handler, whatever an earlier test in this worker left installed
+    # (one full-suite run here got no KeyboardInterrupt at all; alone, it always passed)
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         with pytest.raises(KeyboardInterrupt):
             with one_write(w, 0.0):
@@ -102,8 +105,10 @@ def test_ctrl_c_during_a_write_waits_for_the_write(tmp_path):
                 w.flush()
     finally:
         w.close()
+        restored = signal.getsignal(signal.SIGINT)
+        signal.signal(signal.SIGINT, before)
     assert RunFile(path).n_frames == 2
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert restored is signal.default_int_handler
 
 
 _FULL = textwrap.dedent("""
