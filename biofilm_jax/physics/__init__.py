@@ -8,4 +8,5 @@
   mobility   friction from the dissipation S15, constrained velocities S17
   growth     exponential growth S2–S4 and division
   stiffness  per-cell stiffness blocks for the implicit steps
+  fusion     fusion boundaries: long expressions computed once on XLA:CPU, not per consumer
 """

@@ -34,6 +34,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from .fusion import boundary
 from .energy import gather_pair_cols
 from .geometry import closest_separation_cols, overlap_end_parameters_cols
 from .safe import safe_div, safe_sqrt
@@ -106,7 +107,9 @@ def surface_forces_and_hessian(r, n, l, params):
     (N,): pN, pN·μm, pN/μm, pN, pN·μm.
     """
     Fz, Gz, hzz, hzn, hnn = surface_forces_and_raw_hessian(r, n, l, params)
-    hzz, hzn, hnn = psd_2x2(hzz, hzn, hnn)
+    # each of psd_2x2's outputs reads all three entries: without the boundary XLA:CPU
+    # computed the Hessian once per output fusion (`fusion`: 2× the time and the compile)
+    hzz, hzn, hnn = psd_2x2(*boundary(hzz, hzn, hnn))
     return Fz, Gz, hzz, hzn, hnn
 
 
