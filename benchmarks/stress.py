@@ -384,8 +384,12 @@ def kill_trial(config: str, sets: list, ref: str, workdir: str, rng: random.Rand
     out = os.path.join(workdir, "killed.h5")
     with contextlib.suppress(FileNotFoundError):
         os.remove(out)
+    # SIGINT as at a terminal: a background job of a non-interactive shell (nohup, `&`)
+    # inherits SIGINT ignored, and the SIGINT trials of the 22 Dec long run then tested
+    # nothing (every one of 14 ran to its end)
     p = subprocess.Popen(run_command(config, out, sets), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                         env=dict(os.environ), cwd=ROOT)
+                         env=dict(os.environ), cwd=ROOT,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     if start_delay < 0:
         time.sleep(rng.uniform(0, -start_delay))
     else:
@@ -396,7 +400,10 @@ def kill_trial(config: str, sets: list, ref: str, workdir: str, rng: random.Rand
     p.send_signal(sig)
     _, err = p.communicate(timeout=120)
     res = {"signal": signal.Signals(sig).name, "finished_first": finished, "readable": False,
-           "prefix_identical": False, "resumed_identical": False, "lost": 0, "rc": p.returncode}
+           "prefix_identical": False, "resumed_identical": False, "lost": 0, "rc": p.returncode,
+           # the signal stopped the run: SIGKILL → −9, Ctrl-C → the CLI's 130 (or −2 before
+           # Python's handler exists); a run that had already ended does not count
+           "took_effect": finished or p.returncode in ((-9,) if sig == signal.SIGKILL else (130, -2))}
     if not os.path.exists(out):
         res.update(readable=True, prefix_identical=True, resumed_identical=True, note="killed before the file existed")
         return res
@@ -673,10 +680,11 @@ def kill_stage(n: int, seed: int, tallies: dict, log) -> None:
         t["resumed_identical"] += res["resumed_identical"]
         tallies["cells_lost"] += res["lost"]
         t["finished_first"] = t.get("finished_first", 0) + res["finished_first"]
+        t["no_effect"] = t.get("no_effect", 0) + (not res["took_effect"])
         print(f"  kill {i + 1}/{n} ({name}, {res['signal']}): frames {res.get('frames')}, readable "
               f"{res['readable']}, identical {res['prefix_identical']}, resumed identical {res['resumed_identical']}",
               file=sys.stderr, flush=True)
-        if not (res["readable"] and res["prefix_identical"] and res["resumed_identical"]):
+        if not (res["readable"] and res["prefix_identical"] and res["resumed_identical"] and res["took_effect"]):
             log(f"kill #{i} ({name}): {res}")
 
 
@@ -755,13 +763,13 @@ def main(argv=None) -> int:
     print(f"damaged files x commands: {tallies['files']}  ({t2 - t1:.0f} s)")
     print(f"kills {k['kills']} / files readable {k['readable']} / frames so far identical "
           f"{k['prefix_identical']} / resumes identical {k['resumed_identical']} / came after the run ended "
-          f"{k.get('finished_first', 0)}  ({t3 - t2:.0f} s)")
+          f"{k.get('finished_first', 0)} / had no effect {k.get('no_effect', 0)}  ({t3 - t2:.0f} s)")
     print(f"disk full ({disk['how']}): {disk['outcome']}, file intact up to frame {disk.get('frames')}: "
           f"{disk.get('intact')}: {disk['stderr'].splitlines()[-1] if disk['stderr'] else ''}  ({t4 - t3:.0f} s)")
     print(f"cells lost {tallies['cells_lost']}; tracebacks/hangs/unnamed errors {tb}; wall {t4 - t0:.0f} s "
           f"(details: {args.log})")
     ok = (tb == 0 and tallies["cells_lost"] == 0 and k["readable"] == k["kills"] == k["resumed_identical"]
-          and disk["outcome"] == "clean" and disk.get("intact"))
+          and k.get("no_effect", 0) == 0 and disk["outcome"] == "clean" and disk.get("intact"))
     return 0 if ok else 1
 
 

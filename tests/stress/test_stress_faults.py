@@ -157,7 +157,7 @@ def test_killed_runs_keep_their_frames_and_resume_bit_for_bit(tmp_path, sig):
     for _ in range(2):
         res = stress.kill_trial(stress.SMALL, sets, ref, str(tmp_path), rng, sig, 0.0, 0.95 * span)
         assert res["readable"] and res["prefix_identical"] and res["resumed_identical"], res
-        assert res["lost"] == 0, res
+        assert res["lost"] == 0 and res["took_effect"], res
 
 
 @pytest.mark.slow
