@@ -62,7 +62,7 @@ KEYS = {
                "Sigma0_cc_pN_per_um", "eta2_Pa_s", "t_double"],
     "run": ["t_end_h", "t_end_min", "t_end_s", "t_end", "dt_s", "dt_min", "dt", "frame_interval_min",
             "frame_interval_s", "checkpoint_every", "seed", "dtype", "capacity", "skin_um", "scheme",
-            "tol_R", "max_substeps", "division_angle_sd_rad", "torque_noise_pN_um", "speed"],
+            "tol_R", "max_substeps", "division_angle_sd_rad", "torque_noise_pN_um", "speed", "max_step_R"],
     "init": ["n_cells", "spacing_um", "founder_length_um", "founder_length", "shape"],
 }
 #: Plausible values per key (the random draw mixes these with hostile ones).
@@ -73,7 +73,7 @@ GOOD = {"mode": ["quasi3d", "full3d"], "units": ["si"], "scheme": ["semi_implici
         "dt_s": [0.5, 1.0, 2.0], "t_end_h": [0.02, 0.05], "frame_interval_min": [0.5, 1.0],
         "n_cells": [1, 2, 4], "seed": [0, 1, 7], "capacity": [0, 64, 128], "checkpoint_every": [1, 2],
         "alpha_sd_rel": [0.0, 0.2], "skin_um": [0.5, 1.0], "tol_R": [1e-3], "max_substeps": [100, 1000],
-        "spacing_um": [3.0, 4.0]}
+        "spacing_um": [3.0, 4.0], "max_step_R": [0.0, 0.5, 1.0]}
 HOSTILE = [float("nan"), float("inf"), -float("inf"), 0, 0.0, -1, -1e-9, 1e308, 1e300, 1e30, 1e-300, 1e-30,
            2**63, 2**64 + 1, -2**63, True, "", "abc", "1.0", [1, 2], {"a": 1}, 3, 0.5, 1e6, 1e-6]
 

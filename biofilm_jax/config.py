@@ -245,6 +245,12 @@ class RunConfig:
         every step (keyed by step and cell id); the authors' code uses 5e-9 (code
         units) with division_angle_sd = 0 to break the symmetry of a straight
         chain.  0 (default): no noise (and no code for it in the step).
+      max_step: a per-cell trust region of the step, in units of R (``max_step_R``): a
+        cell whose step would move a point of its centre line farther takes that
+        fraction of the step (`schemes.limit_step`); the run reports how many
+        cell-steps were limited.  For extreme parameters whose fast events a step
+        cannot resolve (η0/η1 = 1e-7: docs/stress.md); 0 (default): off.  Must be
+        below the step-size guard (`colony.MAX_MOVE` = 2 R).
     """
 
     t_end: float = 10 * 3600.0
@@ -260,6 +266,7 @@ class RunConfig:
     tol: float = 1e-3
     max_substeps: int = 1000
     torque_noise: float = 0.0
+    max_step: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -288,6 +295,7 @@ _RUN_KEYS = {  # key → (field, factor, kind)
     "tol_R": ("tol", 1.0, "pos"),
     "max_substeps": ("max_substeps", 1, "posint"),
     "torque_noise_pN_um": ("torque_noise", 1.0, "nonneg"),
+    "max_step_R": ("max_step", 1.0, "nonneg"),
     "scheme": ("scheme", None, SCHEMES), "dtype": ("dtype", None, ("float64", "float32")),
 }
 _INIT_KEYS = {"n_cells": ("n_cells", 1, "posint"), "spacing_um": ("spacing", 1.0, "pos"),
@@ -314,7 +322,8 @@ _REAL_KINDS = {"pos": "positive", "nonneg": "nonnegative"}
 #: Upper bounds of [run]/[init] values (in the canonical unit: s, μm), beyond which a run
 #: cannot be held in memory or finish: field → bound (integers: inclusive).
 _TABLE_MAX = {"seed": 2**31 - 1, "capacity": 2**24, "n_cells": 100_000, "max_substeps": 10**7,
-              "checkpoint_every": 10**9, "spacing": 1e4, "founder_length": 1e3, "skin": 1e2}
+              "checkpoint_every": 10**9, "spacing": 1e4, "founder_length": 1e3, "skin": 1e2,
+              "max_step": 1.0}  # max_step: in R, below the step-size guard colony.MAX_MOVE = 2 R
 #: Steps a run may take (t_end / dt) and a frame may hold (frame_interval / dt).
 MAX_STEPS, MAX_STEPS_PER_FRAME = 10**10, 10**7
 

@@ -63,6 +63,8 @@ def _print_summary(res, header, units="si"):
     print(f"  cells removed      {s['n_removed']:10d}   (quasi-3D: detached from the surface)")
     print(f"  divisions          {s['n_divisions']:10d}")
     print(f"  vertical fraction  {100 * s['vertical_fraction']:10.1f} %  of surface cells (|n_z| > 0.5)")
+    if "limited_cell_steps" in s:
+        print(f"  limited steps      {s['limited_cell_steps']:10d}   cell-steps shortened by run.max_step_R")
     print(f"  wall time          {s['wall_time_s']:10.1f} s")
     if res.path:
         print(f"  run file           {res.path}")

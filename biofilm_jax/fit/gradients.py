@@ -249,7 +249,7 @@ class Ensemble:
         self.t = jnp.arange(1, n_frames + 1, dtype=self.dtype) * self.frame_s
         phases = capacity_phases(n_frames, self.frame_s, cfg.init.n_cells, float(self.params.t_double), capacity)
         opts = StepOptions(mode=cfg.mode, scheme=cfg.run.scheme, division_angle_sd=float(cfg.run.division_angle_sd),
-                           batch_axis=MEMBER_AXIS)
+                           batch_axis=MEMBER_AXIS, max_step=float(cfg.run.max_step))
         self.spec = _Spec(param=param, opts=opts, steps_per_frame=spf, phases=phases, pairs=pairs,
                           stop_at_onset=bool(stop_at_onset), group=int(group))
         self.skin = jnp.asarray(float(cfg.run.skin), self.dtype)

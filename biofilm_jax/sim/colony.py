@@ -46,7 +46,7 @@ from ..physics.growth import alpha_for_ids, daughter_positions, grow_length, nor
 from ..physics.surface import touches_surface
 from .contacts import DensePairs, ListedPairs, PrunedPairs, empty_contacts
 from .loops import any_member, repeated
-from .schemes import Scheme, SemiImplicit, scheme_named
+from .schemes import Scheme, SemiImplicit, limit_step, scheme_named
 from .state import CellState
 
 __all__ = ["Events", "StepOptions", "SimCarry", "new_carry", "colony_step", "run_chunk", "simulate_dense", "empty_events", "detached", "chunk_status", "MAX_MOVE",
@@ -71,6 +71,10 @@ class StepOptions:
         step number and the cell id (`torque_noise_forces`); 0 skips it at trace time.
       batch_axis: the name of the vmapped axis of a batch of colonies (`batch`), over
         which the step's skip conditions are ORed (`loops.any_member`); None: one colony.
+      max_step: per-cell trust region of a step, in units of R (`schemes.limit_step`):
+        a cell whose step would move a point farther takes that fraction of it;
+        0 (default): no limit (and no code for it in the step).  Counted in
+        `SimCarry.n_limited`.
     """
 
     mode: str = "quasi3d"
@@ -78,6 +82,7 @@ class StepOptions:
     division_angle_sd: float = 0.0
     batch_axis: str | None = None
     torque_noise: float = 0.0
+    max_step: float = 0.0
 
     def __post_init__(self):
         if isinstance(self.scheme, str):
@@ -133,10 +138,11 @@ class SimCarry:
     events: Events
     h: Any            # "adaptive": current substep (s)
     n_substeps: Any   # "adaptive": substeps taken (accepted + rejected)
+    n_limited: Any    # int32: cell-steps shortened by the trust region (`StepOptions.max_step`)
 
 
 def new_carry(cells: CellState, *, h, t=0.0, next_id=None, n_removed=0, n_divisions=0, n_substeps=0,
-              event_size: int | None = None, t0=None, steps=0) -> SimCarry:
+              event_size: int | None = None, t0=None, steps=0, n_limited=0) -> SimCarry:
     """A carry for ``cells`` with empty event buffers (default size: the capacity, at
     least 64) and a clear status; ``next_id`` defaults to one past the largest id; the
     clock counts ``steps`` from ``t0`` (default: from t)."""
@@ -148,7 +154,7 @@ def new_carry(cells: CellState, *, h, t=0.0, next_id=None, n_removed=0, n_divisi
                     steps=jnp.int32(steps), next_id=jnp.int32(next_id),
                     n_removed=jnp.int32(n_removed), n_divisions=jnp.int32(n_divisions),
                     status=jnp.int32(0), max_move=jnp.asarray(0.0, dtype), events=empty_events(size, dtype),
-                    h=jnp.asarray(h, dtype), n_substeps=jnp.int32(n_substeps))
+                    h=jnp.asarray(h, dtype), n_substeps=jnp.int32(n_substeps), n_limited=jnp.int32(n_limited))
 
 
 def detached(r, n, l, R):
@@ -253,6 +259,10 @@ def colony_step(carry: SimCarry, ps, params, dt, key, opts: StepOptions):
         adv = opts.scheme.advance(c, ps, params, dt, carry.h, noise)
     else:
         adv = opts.scheme.advance(c, ps, params, dt, carry.h)
+    n_limited = carry.n_limited
+    if opts.max_step > 0:
+        adv, k = limit_step(c, adv, opts.max_step * params.R)
+        n_limited = n_limited + k
     r, n, ps = adv.r, adv.n, adv.ps
     # the clock as t0 + k·dt, not t + dt: a float32 running sum drifts (at dt = 1e-3 s it ran
     # 2 % slow from t = 512 s and stopped at 32,768 s, where dt is below half an ulp)
@@ -288,7 +298,7 @@ def colony_step(carry: SimCarry, ps, params, dt, key, opts: StepOptions):
     return SimCarry(cells=cells, t=t, t0=carry.t0, steps=steps, next_id=carry.next_id + 2 * n_new, n_removed=n_removed,
                     n_divisions=carry.n_divisions + n_new, status=status | div_status,
                     max_move=jnp.maximum(carry.max_move, jnp.max(jnp.where(alive, adv.move, 0.0))), events=ev, h=adv.h,
-                    n_substeps=carry.n_substeps + adv.n_attempts), ps
+                    n_substeps=carry.n_substeps + adv.n_attempts, n_limited=n_limited), ps
 
 
 def chunk_status(carry: SimCarry, ps, R) -> SimCarry:

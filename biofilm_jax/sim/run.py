@@ -161,7 +161,8 @@ class Run:
         self.params = cfg.params.astype(self.dtype)
         scheme = scheme_named(cfg.run.scheme, tol=float(cfg.run.tol), max_substeps=int(cfg.run.max_substeps))
         self.opts = StepOptions(mode=cfg.mode, scheme=scheme, division_angle_sd=float(cfg.run.division_angle_sd),
-                                torque_noise=float(getattr(cfg.run, "torque_noise", 0.0)))
+                                torque_noise=float(getattr(cfg.run, "torque_noise", 0.0)),
+                                max_step=float(getattr(cfg.run, "max_step", 0.0)))
         self.dt = float(cfg.run.dt)
         self.steps_per_frame = max(1, int(round(cfg.run.frame_interval / self.dt)))
         self.frame_dt = self.steps_per_frame * self.dt
@@ -521,6 +522,8 @@ def _result(out, carry, cells, run, wall0) -> RunResult:
                    capacity=int(carry.cells.capacity))
     if isinstance(run.opts.scheme, Adaptive):
         summary["substeps"] = int(carry.n_substeps)
+    if run.opts.max_step > 0:
+        summary["limited_cell_steps"] = int(carry.n_limited)
     summary["wall_time_s"] = wall = time.perf_counter() - wall0
     return RunResult(path=str(out) if out else None, t=float(carry.t), cells=cells, summary=summary,
                      wall_time=wall)

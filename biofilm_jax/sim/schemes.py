@@ -39,7 +39,7 @@ from .contacts import centre_line_move
 from .state import CellState
 
 __all__ = ["Scheme", "Euler", "SemiImplicit", "Extrapolated", "Adaptive", "SCHEMES", "scheme_named", "Advance",
-           "mechanics_forces"]
+           "mechanics_forces", "limit_step"]
 
 
 class Advance(NamedTuple):
@@ -274,6 +274,35 @@ class Adaptive(Scheme):
 
     def displace(self, cells, pairs, params, dt, noise=None):
         raise TypeError("Adaptive takes substeps of its own: call advance(), not displace()")
+
+
+def limit_step(cells: CellState, adv: Advance, max_move):
+    """A per-cell trust region on a step (`StepOptions.max_step`, ``run.max_step_R``).
+
+    A live cell whose step moved a point of its centre line farther than ``max_move``
+    (μm; `contacts.centre_line_move`) takes the fraction s = max_move/move of that step
+    instead: r + s·Δr, and n + s·Δn renormalised (its move is then ≤ max_move to first
+    order in s·Δn, and recomputed exactly).  Every other cell keeps the scheme's (r, n) bit
+    for bit.  A linearly implicit step is only as good as its linearization: where a
+    cell's energy is concave in (z, n_z) — an end lifting off the surface, S10 — its
+    stiffness block clips the negative curvature and the step is explicit in that mode,
+    which at a tiny vertical friction (η0/η1 = 1e-7) flings the cell microns in one step
+    (docs/coupled.md).  The limit turns such a step into a few steps of max_move along
+    the same direction: a fast event (a snap between two rest states, physically over
+    ~η0/|λ| ≈ 1e-4 s) is resolved over a few dt instead of in one, an O(dt) delay of a
+    first-order scheme.  Returns (Advance, n_limited) with n_limited the int32 number of
+    cells limited in this step.
+    """
+    dr, dn = adv.r - cells.r, adv.n - cells.n
+    limited = cells.alive & (adv.move > max_move)
+    s = jnp.where(limited, max_move / jnp.where(limited, adv.move, 1.0), 1.0)[:, None]
+    n_lim = cells.n + s * dn
+    n_lim = n_lim / jnp.linalg.norm(n_lim, axis=-1, keepdims=True)
+    lim = limited[:, None]
+    r = jnp.where(lim, cells.r + s * dr, adv.r)
+    n = jnp.where(lim, n_lim, adv.n)
+    move = jnp.where(limited, centre_line_move(r - cells.r, n - cells.n, cells.l), adv.move)
+    return adv._replace(r=r, n=n, move=move), jnp.sum(limited, dtype=jnp.int32)
 
 
 #: The schemes by the name a config gives (`run.scheme`).
