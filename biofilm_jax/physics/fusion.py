@@ -16,8 +16,8 @@ a −0 becomes +0, and subnormals are flushed to zero as by every XLA:CPU operat
 and its derivative is the identity.  The program around it is the same arithmetic,
 but XLA contracts multiply–adds into FMAs per fusion, so moving a fusion's edge
 changes results by round-off (≈1e-15 relative in float64 on the surface Hessian).
-If a later XLA learns to simplify the
-reduction away, results stay the same and only the duplication comes back.
+If a later XLA learns to simplify the reduction away, results stay the same and only
+the duplication comes back.
 """
 
 from __future__ import annotations
@@ -29,5 +29,6 @@ __all__ = ["boundary"]
 
 def boundary(*xs):
     """Each array of ``xs`` (any shapes and dtype), computed once into memory: a tuple
-    of arrays equal to the inputs, bit for bit (see the module docstring)."""
+    of arrays equal to the inputs (x + 0: exact, but for −0 and subnormals; see the
+    module docstring)."""
     return tuple(jnp.sum(jnp.stack([x, jnp.zeros_like(x)], -1), -1) for x in xs)

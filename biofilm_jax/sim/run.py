@@ -162,7 +162,7 @@ class Run:
         scheme = scheme_named(cfg.run.scheme, tol=float(cfg.run.tol), max_substeps=int(cfg.run.max_substeps))
         self.opts = StepOptions(mode=cfg.mode, scheme=scheme, division_angle_sd=float(cfg.run.division_angle_sd),
                                 torque_noise=float(getattr(cfg.run, "torque_noise", 0.0)),
-                                max_step=float(getattr(cfg.run, "max_step", 0.0)))
+                                max_step=float(cfg.run.max_step))
         self.dt = float(cfg.run.dt)
         self.steps_per_frame = max(1, int(round(cfg.run.frame_interval / self.dt)))
         self.frame_dt = self.steps_per_frame * self.dt

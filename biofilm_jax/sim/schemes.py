@@ -283,15 +283,15 @@ def limit_step(cells: CellState, adv: Advance, max_move):
     (μm; `contacts.centre_line_move`) takes the fraction s = max_move/move of that step
     instead: r + s·Δr, and n + s·Δn renormalised (its move is then ≤ max_move to first
     order in s·Δn, and recomputed exactly).  Every other cell keeps the scheme's (r, n) bit
-    for bit.  A linearly implicit step is only as good as its linearization: where a
-    cell's energy is concave in (z, n_z) — an end lifting off the surface, S10 — its
-    stiffness block clips the negative curvature and the step is explicit in that mode,
-    which at a tiny vertical friction (η0/η1 = 1e-7) flings the cell microns in one step
-    (docs/coupled.md).  The limit turns such a step into a few steps of max_move along
-    the same direction: a fast event (a snap between two rest states, physically over
-    ~η0/|λ| ≈ 1e-4 s) is resolved over a few dt instead of in one, an O(dt) delay of a
-    first-order scheme.  Returns (Advance, n_limited) with n_limited the int32 number of
-    cells limited in this step.
+    for bit.  A linearly implicit step is only as good as its linearization, and what
+    it leaves explicit (a clipped concave (z, n_z) surface mode, docs/coupled.md; the
+    near-parallel closest-point jump of S6 and the φ'∇²δ curvature of the contacts) has
+    almost no friction at η0/η1 ≤ 1e-4: there the step flings a lifted cell microns, or
+    makes a near-vertical cell oscillate with period 2 and an amplitude ∝ dt/η0
+    (docs/stress.md).  The limit bounds such a step — a snap is spread over a few dt, an
+    oscillation is kept at max_move — but does not remove it, and the limited run's
+    statistics are biased (docs/stress.md).  Returns (Advance, n_limited) with
+    n_limited the int32 number of cells limited in this step.
     """
     dr, dn = adv.r - cells.r, adv.n - cells.n
     limited = cells.alive & (adv.move > max_move)
