@@ -4,16 +4,21 @@ Derivations (from the definition, not from the code under test):
 
 * A cell whose step moves a point of its centre line by m > c (m = |Δr| + (ℓ/2)|Δn|,
   `contacts.centre_line_move`) takes s = c/m of the step: r' − r = s Δr exactly, so the
-  direction of Δr is kept and |r' − r| = s |Δr|; n' = (n + sΔn)/|n + sΔn|.  For Δn ⟂ n
-  (a rotation's first order), |n + sΔn| ≥ 1, and the radial projection of a point
-  outside the unit ball onto the sphere does not increase its distance to the unit
-  vector n, so |n' − n| ≤ s|Δn| and the new move is ≤ s m = c.
+  direction of Δr is kept and |r' − r| = s |Δr|; n' = p/|p| with p = n + sΔn, Δn = n1 − n
+  and n1 the scheme's unit orientation.  Bound on |n' − n|: |p/|p| − n|² − |p − n|²/|p|²
+  = (|p| − 1)(|p| + 1 − 2 p·n)/|p|², which is ≤ 0 since |p| ≤ 1 (p lies on the chord
+  from n to n1) and p·n ≤ |p|; so |n' − n| ≤ s|Δn|/|p|, and |p| ≥ cos(θ/2) (the chord's
+  distance from the origin), θ the angle between n and n1.  Hence the new move lies in
+  [s|Δr|, c / cos(θ/2)].
 * Every other cell is untouched: bit for bit the scheme's r, n and move.
 * At η0/η1 = 1e-7 the lifted cell of docs/coupled.md (its (z, n_z) surface Hessian
   indefinite, clipped, so its step is explicit in that mode with amplification > 10³ —
   `tests/sim/test_coupled.py` shows the unlimited step moves it > 2 R) takes steps of
-  at most c each with the limit, and the run's status stays clear.
+  at most c / cos(θ/2) each with the limit (θ its turn in that step), and the run's
+  status stays clear.
 """
+
+import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -50,7 +55,8 @@ def test_limit_step_scales_only_the_cells_that_move_too_far():
     m0 = float(adv.move[0])
     s = cap / m0
     np.testing.assert_allclose(np.asarray(out.r[0] - cells.r[0]), s * np.asarray(dr[0]), rtol=1e-12)
-    assert float(out.move[0]) <= cap * (1 + 1e-12) and float(out.move[0]) > 0.9 * cap
+    theta = float(jnp.arccos(jnp.dot(n1[0], cells.n[0])))
+    assert s * float(jnp.linalg.norm(dr[0])) <= float(out.move[0]) <= cap / np.cos(theta / 2) * (1 + 1e-12)
     np.testing.assert_allclose(float(jnp.linalg.norm(out.n[0])), 1.0, rtol=1e-14)
     for i in (1, 2, 3):  # the others: the scheme's values, bit for bit
         np.testing.assert_array_equal(np.asarray(out.r[i]), np.asarray(adv.r[i]))
@@ -66,10 +72,15 @@ def test_the_lifted_cell_at_a_tiny_eta0_takes_bounded_steps():
     n = n / np.linalg.norm(n, axis=1, keepdims=True)
     cells = make_state(r, n, np.array([1.065, 2.0]), 0.0, capacity=4, dtype=jnp.float64)  # α = 0: no growth
     c = 0.5
-    out = simulate_dense(new_carry(cells, h=2.0), p, jnp.float64(2.0), jax.random.PRNGKey(0), 10,
-                         StepOptions(mode="quasi3d", scheme="semi_implicit", max_step=c))
-    assert int(out.status) == 0  # no TOO_FAR, nothing non-finite
-    assert float(out.max_move) <= c * float(p.R) * (1 + 1e-9)
+    step = jax.jit(lambda carry: simulate_dense(carry, p, jnp.float64(2.0), jax.random.PRNGKey(0), 1,
+                                                StepOptions(mode="quasi3d", scheme="semi_implicit", max_step=c)))
+    carry = new_carry(cells, h=2.0)
+    for _ in range(10):  # one step at a time, to bound each step's move by its own turn θ
+        out = step(carry)
+        cos_half = np.cos(0.5 * np.arccos(np.clip(np.sum(np.asarray(out.cells.n) * np.asarray(carry.cells.n), -1), -1, 1)))
+        assert int(out.status) == 0  # no TOO_FAR, nothing non-finite
+        assert float(out.max_move) <= c * float(p.R) / float(np.min(cos_half)) * (1 + 1e-9)
+        carry = dataclasses.replace(out, max_move=jnp.zeros_like(out.max_move))
     assert int(out.n_limited) >= 1
     assert np.all(np.isfinite(np.asarray(out.cells.r))) and np.all(np.isfinite(np.asarray(out.cells.n)))
 
