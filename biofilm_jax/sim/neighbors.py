@@ -74,6 +74,110 @@ def _neighbor_fns(box: tuple, cutoff: float, skin: float, capacity_multiplier: f
     return _NEIGHBOR_FNS[key]
 
 
+def _listed_pairs(cl, position, cutoff_sq, max_occupancy: int):
+    """The (2, max_occupancy) ``OrderedSparse`` pairs of the cell list ``cl``, and their count.
+
+    The same pairs in the same order as jax-md's cell-list update (its
+    ``cell_list_candidate_fn``, then ``prune_cell_list_sparse`` cut to ``max_occupancy``):
+    for each position i in turn (the sender, row 1), the occupants j < i of its 3×3 bins
+    in jax-md's bin and slot order (the receivers, row 0) whose squared in-plane distance
+    is below ``cutoff_sq``; padding N.  Written on the (N, 9 × bin capacity) candidate
+    table with the two coordinates as separate columns: jax-md gathers (N, 9c, 2) rows of
+    its position buffer and reduces over their minor axis, which XLA:CPU runs several
+    times slower (1,280 slots, 32 per bin: 12 ms against 3–5 ms for a rebuild).
+    """
+    import jax
+    import jax.numpy as jnp
+
+    partition = jax_md_partition()
+    N, dim = position.shape
+    ids = cl.id_buffer
+    per_bin = ids.shape[dim]
+    bins = ids.shape[:dim]
+    shifts = partition._neighboring_cells_arr(dim)
+    around = jnp.mod(cl.particle_cell_id[:, None, :] + shifts[None], jnp.array(bins[::-1], jnp.int32))
+    hash_mult = np.cumprod((1,) + tuple(bins[::-1][:-1])).astype(np.int32)  # jax-md's bin hash
+    flat = jnp.sum(around * jnp.asarray(hash_mult), axis=2).reshape(-1)
+    recv = ids.reshape((-1, per_bin))[flat].reshape(N, 3**dim * per_bin)
+    rc = jnp.minimum(recv, N - 1)
+    d2 = 0.0
+    for k in range(dim):
+        dk = position[:, k:k + 1] - position[:, k][rc]
+        d2 = d2 + dk * dk
+    send = jnp.arange(N, dtype=jnp.int32)
+    keep = ((recv < N) & (d2 < cutoff_sq) & (recv < send[:, None])).reshape(-1)
+    rank, count = _ranks(keep)
+    slot = jnp.where(keep, rank, max_occupancy)  # beyond the buffer: dropped
+    pairs = jnp.stack([recv.reshape(-1), jnp.broadcast_to(send[:, None], recv.shape).reshape(-1)])
+    idx = jnp.full((2, max_occupancy), N, jnp.int32).at[:, slot].set(pairs, mode="drop")
+    return idx, count
+
+
+def _ranks(keep):
+    """(rank, count): for each entry of the bool vector ``keep`` (L,), how many kept entries
+    precede it (the exclusive prefix sum, int32), and how many are kept in all.
+
+    By words of 32 bits: each word's population count, a prefix sum over the L/32 words,
+    and within a word the count of the bits below.  Exact integer arithmetic, so the same
+    numbers as ``cumsum(keep) − keep``, which XLA:CPU computes ~5× slower (a reduce-window
+    tree over all L entries: 2.3 ms for L = 368,640).
+    """
+    import jax
+    import jax.numpy as jnp
+
+    L = keep.shape[0]
+    bits = jnp.pad(keep, (0, (-L) % 32)).reshape(-1, 32).astype(jnp.uint32)
+    b = jnp.arange(32, dtype=jnp.uint32)
+    words = jnp.sum(bits << b, axis=1, dtype=jnp.uint32)   # distinct bits: the sum is the OR
+    per_word = jax.lax.population_count(words).astype(jnp.int32)
+    before = jnp.cumsum(per_word, dtype=jnp.int32) - per_word
+    below = jax.lax.population_count(words[:, None] & ((jnp.uint32(1) << b) - jnp.uint32(1))).astype(jnp.int32)
+    return (before[:, None] + below).reshape(-1)[:L], before[-1] + per_word[-1]
+
+
+def _update_fn(box: tuple, cutoff: float, skin: float, capacity_multiplier: float):
+    """jax-md's ``NeighborListFns.update`` for the lists of this layout (2D, free space,
+    cell list, ``OrderedSparse``), with the pairs found by `_listed_pairs`: the same list,
+    the same error codes, the same rebuild rule (some position moved more than skin/2
+    since the last build).  One function object per layout, like `_neighbor_fns`: it is a
+    static field of the list, so a new object would recompile every program taking one."""
+    key = (box, cutoff, skin, capacity_multiplier)
+    if key in _UPDATE_FNS:
+        return _UPDATE_FNS[key]
+    import jax
+    import jax.numpy as jnp
+
+    PEC = jax_md_partition().PartitionErrorCode
+    reference = _neighbor_fns(*key).update
+    # jax-md's own constants (`partition.neighbor_list`), in the same arithmetic
+    r_cut, dr = jax.lax.stop_gradient(cutoff), jax.lax.stop_gradient(skin)
+    cutoff_sq = (r_cut + dr) ** 2
+    threshold_sq = (dr / jnp.float32(2)) ** 2
+
+    def update(position, nbrs, **kwargs):
+        N, dim = position.shape
+        if kwargs or nbrs.cell_list_fn is None or nbrs.max_occupancy >= N * 3**dim * nbrs.cell_list_capacity:
+            return reference(position, nbrs, **kwargs)  # not this layout's case: jax-md itself
+
+        def rebuild(position_and_error):
+            position, err = position_and_error
+            cl = nbrs.cell_list_fn.update(position, nbrs.cell_list_capacity)
+            err = err.update(PEC.CELL_LIST_OVERFLOW, cl.did_buffer_overflow)
+            idx, occupancy = _listed_pairs(cl, position, cutoff_sq, nbrs.max_occupancy)
+            return dataclasses.replace(nbrs, idx=idx, reference_position=position,
+                                       error=err.update(PEC.NEIGHBOR_LIST_OVERFLOW, occupancy > nbrs.max_occupancy),
+                                       cell_list_capacity=cl.cell_capacity)
+
+        moved = jnp.sum((position - nbrs.reference_position) ** 2, axis=-1) > threshold_sq
+        return jax.lax.cond(jnp.any(moved), rebuild, lambda _: nbrs, (position, nbrs.error))
+
+    _UPDATE_FNS[key] = update
+    return update
+
+
+_UPDATE_FNS: dict = {}
+
+
 def box_positions(r, alive, origin, park):
     """(N, 2) positions fed to jax-md: live cells' in-plane centres shifted into the box by
     ``origin`` (2,), empty slots at their parking places ``park`` (N, 2).  Traceable."""
@@ -253,7 +357,7 @@ class NeighborGrid:
             jnp.full((2, max_occupancy), n, jnp.int32), jnp.full((n, 2), jnp.inf, dtype),
             partition.PartitionError(jnp.zeros((), jnp.uint8)), cell_capacity, max_occupancy,
             partition.NeighborListFormat.OrderedSparse, self.cutoff + self.skin, self._cell_list_fn(),
-            self.fns.update)
+            _update_fn(tuple(self.box.tolist()), self.cutoff, self.skin, self.capacity_multiplier))
 
     def fullest_bin(self, pos) -> int:
         """Most positions in one bin of jax-md's cell list (its bins: box / ⌊box / (cutoff + skin)⌋)."""

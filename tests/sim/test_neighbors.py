@@ -234,3 +234,74 @@ def test_jax_md_imported_alone_still_imports_whole():
             "assert callable(jax_md.energy.soft_sphere) and callable(simulate.nve); print('ok')")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
+
+
+def test_ranks_are_the_exclusive_prefix_sum():
+    """`neighbors._ranks` (population counts of 32-bit words) against numpy's cumsum, for
+    lengths that are and are not multiples of 32, and for empty and full masks."""
+    from biofilm_jax.sim.neighbors import _ranks
+
+    rng = np.random.default_rng(3)
+    for L, p in [(1, 1.0), (31, 0.5), (32, 1.0), (33, 0.0), (1000, 0.03), (368_640, 0.03), (4097, 0.9)]:
+        keep = rng.random(L) < p
+        rank, count = _ranks(jnp.asarray(keep))
+        want = np.cumsum(keep) - keep
+        assert rank.dtype == jnp.int32 and rank.shape == (L,)
+        np.testing.assert_array_equal(np.asarray(rank), want)
+        assert int(count) == int(keep.sum())
+
+
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_our_update_is_jax_mds_update(colony, dtype):
+    """The lists the runs use (`NeighborGrid.empty_list`: `neighbors._update_fn`) are
+    updated by our own rebuild (`_listed_pairs`); jax-md's ``update`` of the same layout is
+    the reference, applied to the same list: the same pairs in the same order, the same
+    reference positions, cell-list capacity and error codes — bit for bit — for a forced
+    rebuild, moves below and above skin/2, a too-small pair buffer, a crowded bin, and
+    under ``vmap`` (a batch's lists)."""
+    import dataclasses
+
+    import jax
+
+    grid, r, alive, _ = colony
+    rr, al = jnp.asarray(r, dtype), jnp.asarray(alive)
+    ours = grid.allocate(rr, al, min_cell_capacity=8, max_occupancy=16 * CAP)
+    reference = grid.fns.update
+    assert ours.update_fn is not reference  # the runs' lists are rebuilt by ours
+    ref_update = jax.jit(lambda x, nb: reference(x, nb))
+    our_update = jax.jit(lambda x, nb: nb.update(x))
+
+    def same(a, b):
+        assert np.array_equal(np.asarray(a.idx), np.asarray(b.idx))
+        assert np.array_equal(np.asarray(a.reference_position), np.asarray(b.reference_position))
+        assert int(a.error.code) == int(b.error.code)
+        assert a.cell_list_capacity == b.cell_list_capacity and a.max_occupancy == b.max_occupancy
+
+    rng = np.random.default_rng(11)
+    forced = dataclasses.replace(ours, reference_position=ours.reference_position + 1e6)
+    pos = grid.positions(rr, al)
+    same(our_update(pos, forced), ref_update(pos, forced))
+    for scale in (0.01, 0.3, 3.0):  # below skin/2 (no rebuild), above it, far
+        moved = pos + jnp.asarray(scale * rng.standard_normal(pos.shape), dtype)
+        a, b = our_update(moved, ours), ref_update(moved, ours)
+        same(a, b)
+        if scale >= 0.3:
+            assert not np.array_equal(np.asarray(a.reference_position), np.asarray(ours.reference_position))
+    # a pair buffer too small: the same first entries and the overflow bit
+    small = dataclasses.replace(forced, idx=forced.idx[:, :20], max_occupancy=20)
+    a, b = our_update(pos, small), ref_update(pos, small)
+    same(a, b)
+    assert grid.overflows(a) == (False, True)
+    # a crowded bin: the cell list overflows in both
+    crowd = r.copy()
+    crowd[:N, :2] = rng.uniform(-1.0, 1.0, (N, 2)) + [50.0, -20.0]
+    cpos = grid.positions(jnp.asarray(crowd, dtype), al)
+    a, b = our_update(cpos, forced), ref_update(cpos, forced)
+    same(a, b)
+    assert grid.overflows(a)[0]
+    # vmapped over a batch of positions
+    batch = jnp.stack([pos, pos + jnp.asarray(0.5 * rng.standard_normal(pos.shape), dtype)])
+    a = jax.jit(jax.vmap(lambda x: forced.update(x)))(batch)
+    b = jax.jit(jax.vmap(lambda x: reference(x, forced)))(batch)
+    assert np.array_equal(np.asarray(a.idx), np.asarray(b.idx))
+    assert np.array_equal(np.asarray(a.error.code), np.asarray(b.error.code))
