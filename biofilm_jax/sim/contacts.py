@@ -52,6 +52,7 @@ from ..physics.geometry import closest_separation_cols
 from ..physics.vec import dot
 from .loops import any_member
 from .neighbors import box_positions
+from .ranks import exclusive_ranks
 
 __all__ = ["ContactList", "centre_line_move", "empty_contacts", "segment_distances", "prune", "needs_prune",
            "drop_dead", "add_division_pairs", "PairSource", "DensePairs", "ContactListSource", "PrunedPairs", "ListedPairs"]
@@ -124,11 +125,10 @@ def prune(candidates, r, n, l, alive, R, skin, size: int, n_prunes):
     """
     N = r.shape[0]
     keep = segment_distances(r, n, l, alive, candidates) < 2.0 * R + skin
-    rank = jnp.cumsum(keep, dtype=jnp.int32) - 1
+    rank, count = exclusive_ranks(keep)
     slot = jnp.where(keep, rank, size)
     pairs = jnp.full((2, size), N, jnp.int32)
     pairs = pairs.at[:, slot].set(candidates.astype(jnp.int32), mode="drop")
-    count = jnp.sum(keep, dtype=jnp.int32)
     return ContactList(pairs=pairs, count=jnp.minimum(count, size), r_ref=r, n_ref=n, l_ref=l,
                        b0=jnp.zeros_like(l), stale=jnp.asarray(False), overflow=count > size,
                        n_prunes=n_prunes + 1)
@@ -176,10 +176,10 @@ def add_division_pairs(cl: ContactList, divided, target, before, after) -> Conta
     flags = jnp.concatenate([k[0] for k in kinds])
     a = jnp.concatenate([k[1] for k in kinds]).astype(jnp.int32)
     b = jnp.concatenate([k[2] for k in kinds]).astype(jnp.int32)
-    rank = jnp.cumsum(flags, dtype=jnp.int32) - 1
+    rank, n_new = exclusive_ranks(flags)
     slot = jnp.where(flags, cl.count + rank, P)
     pairs = cl.pairs.at[0, slot].set(a, mode="drop").at[1, slot].set(b, mode="drop")
-    total = cl.count + jnp.sum(flags, dtype=jnp.int32)
+    total = cl.count + n_new
 
     # references: each daughter's birth state, with its mother's bound plus its turn
     r_m, n_m, l_m = before

@@ -84,10 +84,12 @@ def _listed_pairs(cl, position, cutoff_sq, max_occupancy: int):
     is below ``cutoff_sq``; padding N.  Written on the (N, 9 × bin capacity) candidate
     table with the two coordinates as separate columns: jax-md gathers (N, 9c, 2) rows of
     its position buffer and reduces over their minor axis, which XLA:CPU runs several
-    times slower (1,280 slots, 32 per bin: 12 ms against 3–5 ms for a rebuild).
+    times slower; and its ranks come from `ranks.exclusive_ranks`, not ``cumsum``
+    (1,280 slots, 32 per bin: 10–12 ms for jax-md's rebuild, 2–2.6 ms for this one).
     """
-    import jax
     import jax.numpy as jnp
+
+    from .ranks import exclusive_ranks
 
     partition = jax_md_partition()
     N, dim = position.shape
@@ -106,33 +108,11 @@ def _listed_pairs(cl, position, cutoff_sq, max_occupancy: int):
         d2 = d2 + dk * dk
     send = jnp.arange(N, dtype=jnp.int32)
     keep = ((recv < N) & (d2 < cutoff_sq) & (recv < send[:, None])).reshape(-1)
-    rank, count = _ranks(keep)
+    rank, count = exclusive_ranks(keep)
     slot = jnp.where(keep, rank, max_occupancy)  # beyond the buffer: dropped
     pairs = jnp.stack([recv.reshape(-1), jnp.broadcast_to(send[:, None], recv.shape).reshape(-1)])
     idx = jnp.full((2, max_occupancy), N, jnp.int32).at[:, slot].set(pairs, mode="drop")
     return idx, count
-
-
-def _ranks(keep):
-    """(rank, count): for each entry of the bool vector ``keep`` (L,), how many kept entries
-    precede it (the exclusive prefix sum, int32), and how many are kept in all.
-
-    By words of 32 bits: each word's population count, a prefix sum over the L/32 words,
-    and within a word the count of the bits below.  Exact integer arithmetic, so the same
-    numbers as ``cumsum(keep) − keep``, which XLA:CPU computes ~5× slower (a reduce-window
-    tree over all L entries: 2.3 ms for L = 368,640).
-    """
-    import jax
-    import jax.numpy as jnp
-
-    L = keep.shape[0]
-    bits = jnp.pad(keep, (0, (-L) % 32)).reshape(-1, 32).astype(jnp.uint32)
-    b = jnp.arange(32, dtype=jnp.uint32)
-    words = jnp.sum(bits << b, axis=1, dtype=jnp.uint32)   # distinct bits: the sum is the OR
-    per_word = jax.lax.population_count(words).astype(jnp.int32)
-    before = jnp.cumsum(per_word, dtype=jnp.int32) - per_word
-    below = jax.lax.population_count(words[:, None] & ((jnp.uint32(1) << b) - jnp.uint32(1))).astype(jnp.int32)
-    return (before[:, None] + below).reshape(-1)[:L], before[-1] + per_word[-1]
 
 
 def _update_fn(box: tuple, cutoff: float, skin: float, capacity_multiplier: float):

@@ -237,14 +237,14 @@ def test_jax_md_imported_alone_still_imports_whole():
 
 
 def test_ranks_are_the_exclusive_prefix_sum():
-    """`neighbors._ranks` (population counts of 32-bit words) against numpy's cumsum, for
-    lengths that are and are not multiples of 32, and for empty and full masks."""
-    from biofilm_jax.sim.neighbors import _ranks
+    """`ranks.exclusive_ranks` (population counts of 32-bit words) against numpy's cumsum,
+    for lengths that are and are not multiples of 32, and for empty and full masks."""
+    from biofilm_jax.sim.ranks import exclusive_ranks
 
     rng = np.random.default_rng(3)
     for L, p in [(1, 1.0), (31, 0.5), (32, 1.0), (33, 0.0), (1000, 0.03), (368_640, 0.03), (4097, 0.9)]:
         keep = rng.random(L) < p
-        rank, count = _ranks(jnp.asarray(keep))
+        rank, count = exclusive_ranks(jnp.asarray(keep))
         want = np.cumsum(keep) - keep
         assert rank.dtype == jnp.int32 and rank.shape == (L,)
         np.testing.assert_array_equal(np.asarray(rank), want)
