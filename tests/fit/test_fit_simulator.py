@@ -31,7 +31,7 @@ def small():
 def test_smoothed_gradient_agrees_with_the_slope_of_a_scan_of_the_same_ensemble(small):
     """At 2× the default Σ0, 16 seeds: the smoothed (ES, σ = 0.2) slope and the
     Gaussian-weighted least-squares slope (estimators eq. 6) of a scan of the same
-    ensemble mean over θ ± 0.4 in steps of 0.05 agree within 3 combined standard
+    ensemble mean over θ ± 0.4 in steps of 0.1 agree within 3 combined standard
     errors, and both are clearly negative (larger adhesion, earlier onset: the sign of
     ∂p_t/∂Σ0, S36).  The scan's own central differences with h = 0.2 and 0.3 agree
     with its LS slope and with the ES slope within 3 errors (the plateau)."""
@@ -40,7 +40,9 @@ def test_smoothed_gradient_agrees_with_the_slope_of_a_scan_of_the_same_ensemble(
     ens = Ensemble(small, range(16), horizon_s=HORIZON, capacity=CAP)
     th = ens.theta0 + math.log(2.0)
     es = smoothed(ens, th, 0.2)
-    d = np.arange(-8, 9) * 0.05  # weighted_slope's default grid for sigma = 0.2
+    # steps of 0.1, half weighted_slope's default σ/4 = 0.05 (measured: LS slope −3,972 ± 282
+    # against −4,081 ± 253 s per unit θ with 0.05; ES −3,632 ± 1,490), at half the runs
+    d = np.arange(-4, 5) * 0.1
     fd, ls_k = scan_slopes(d, scan(ens, th, d), 0.2)
     ls, ls_se = ls_k.mean(), ls_k.std(ddof=1) / 4
     assert abs(es.grad - ls) < 3 * math.hypot(es.grad_se, ls_se), (es.grad / 3600, ls / 3600)
