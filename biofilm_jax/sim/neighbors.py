@@ -84,12 +84,14 @@ def _listed_pairs(cl, position, cutoff_sq, max_occupancy: int):
     is below ``cutoff_sq``; padding N.  Written on the (N, 9 × bin capacity) candidate
     table with the two coordinates as separate columns: jax-md gathers (N, 9c, 2) rows of
     its position buffer and reduces over their minor axis, which XLA:CPU runs several
-    times slower; and its ranks come from `ranks.exclusive_ranks`, not ``cumsum``
-    (1,280 slots, 32 per bin: 10–12 ms for jax-md's rebuild, 2–2.6 ms for this one).
+    times slower.  The listed pairs are then gathered (`ranks.kept_indices`), not
+    scattered from a ``cumsum`` over every candidate: 1,280 slots, 32 per bin, 368,640
+    candidates: jax-md's rebuild 10–12 ms and 9.1 KB of temporaries per slot, this one
+    ~3 ms and 2.0 KB per slot.
     """
     import jax.numpy as jnp
 
-    from .ranks import exclusive_ranks
+    from .ranks import kept_indices
 
     partition = jax_md_partition()
     N, dim = position.shape
@@ -106,13 +108,13 @@ def _listed_pairs(cl, position, cutoff_sq, max_occupancy: int):
     for k in range(dim):
         dk = position[:, k:k + 1] - position[:, k][rc]
         d2 = d2 + dk * dk
-    send = jnp.arange(N, dtype=jnp.int32)
-    keep = ((recv < N) & (d2 < cutoff_sq) & (recv < send[:, None])).reshape(-1)
-    rank, count = exclusive_ranks(keep)
-    slot = jnp.where(keep, rank, max_occupancy)  # beyond the buffer: dropped
-    pairs = jnp.stack([recv.reshape(-1), jnp.broadcast_to(send[:, None], recv.shape).reshape(-1)])
-    idx = jnp.full((2, max_occupancy), N, jnp.int32).at[:, slot].set(pairs, mode="drop")
-    return idx, count
+    send = jnp.arange(N, dtype=jnp.int32)[:, None]
+    keep = ((recv < N) & (d2 < cutoff_sq) & (recv < send)).reshape(-1)
+    f, count = kept_indices(keep, max_occupancy)  # the flat candidate index of each listed pair
+    found = f < keep.shape[0]
+    f = jnp.minimum(f, keep.shape[0] - 1)
+    idx = jnp.stack([jnp.where(found, recv.reshape(-1)[f], N), jnp.where(found, f // recv.shape[1], N)])
+    return idx.astype(jnp.int32), count
 
 
 def _update_fn(box: tuple, cutoff: float, skin: float, capacity_multiplier: float):

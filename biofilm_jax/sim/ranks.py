@@ -13,7 +13,47 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-__all__ = ["exclusive_ranks"]
+__all__ = ["exclusive_ranks", "kept_indices"]
+
+
+def _words(keep):
+    """The bool vector ``keep`` (L,) as 32-bit words (⌈L/32⌉,), bit b of word w = keep[32w + b],
+    with each word's population count and the exclusive prefix sum of those counts."""
+    L = keep.shape[0]
+    bits = jnp.pad(keep, (0, (-L) % 32)).reshape(-1, 32).astype(jnp.uint32)
+    words = jnp.sum(bits << jnp.arange(32, dtype=jnp.uint32), axis=1, dtype=jnp.uint32)  # distinct bits: the sum is the OR
+    per_word = jax.lax.population_count(words).astype(jnp.int32)
+    return words, per_word, jnp.cumsum(per_word, dtype=jnp.int32) - per_word
+
+
+def _below(words, b):
+    """Set bits of ``words`` below bit position ``b`` (0–31), int32, elementwise."""
+    return jax.lax.population_count(words & ((jnp.uint32(1) << b) - jnp.uint32(1))).astype(jnp.int32)
+
+
+def kept_indices(keep, size: int):
+    """(indices, count): the positions of the first ``size`` kept entries of the bool vector
+    ``keep`` (L,), in order, as int32 (size,) filled with L beyond the last one — what
+    ``jnp.nonzero(keep, size=size, fill_value=L)[0]`` gives — and how many are kept in all.
+
+    By gathers, not a scatter: output k finds the word holding the (k+1)-th kept entry by a
+    binary search over the words' prefix counts, then its bit by a binary search over the
+    word's population counts below each bit.  Memory O(size + L/32): no array of length L
+    but ``keep`` itself, which XLA can fuse into the packing when it is computed elementwise.
+    """
+    L = keep.shape[0]
+    words, per_word, before = _words(keep)
+    inclusive = before + per_word
+    k = jnp.arange(size, dtype=jnp.int32)
+    w = jnp.searchsorted(inclusive, k, side="right").astype(jnp.int32)  # first word with more than k before its end
+    found = w < words.shape[0]
+    w = jnp.minimum(w, words.shape[0] - 1)
+    r, word = k - before[w], words[w]
+    bit = jnp.zeros_like(k)
+    for step in (16, 8, 4, 2, 1):  # the largest b with fewer than r + 1 set bits below it: the r-th set bit
+        up = bit + step
+        bit = jnp.where(_below(word, up.astype(jnp.uint32)) <= r, up, bit)
+    return jnp.where(found, 32 * w + bit, L), inclusive[-1]
 
 
 def exclusive_ranks(keep):
@@ -25,10 +65,6 @@ def exclusive_ranks(keep):
     rank.  Integer arithmetic throughout, so the result is exact (L < 2³¹).
     """
     L = keep.shape[0]
-    bits = jnp.pad(keep, (0, (-L) % 32)).reshape(-1, 32).astype(jnp.uint32)
-    b = jnp.arange(32, dtype=jnp.uint32)
-    words = jnp.sum(bits << b, axis=1, dtype=jnp.uint32)  # distinct bits: the sum is the OR
-    per_word = jax.lax.population_count(words).astype(jnp.int32)
-    before = jnp.cumsum(per_word, dtype=jnp.int32) - per_word
-    below = jax.lax.population_count(words[:, None] & ((jnp.uint32(1) << b) - jnp.uint32(1))).astype(jnp.int32)
+    words, per_word, before = _words(keep)
+    below = _below(words[:, None], jnp.arange(32, dtype=jnp.uint32))
     return (before[:, None] + below).reshape(-1)[:L], before[-1] + per_word[-1]
