@@ -36,21 +36,27 @@ def kept_indices(keep, size: int):
     ``keep`` (L,), in order, as int32 (size,) filled with L beyond the last one — what
     ``jnp.nonzero(keep, size=size, fill_value=L)[0]`` gives — and how many are kept in all.
 
-    By gathers, not a scatter: output k finds the word holding the (k+1)-th kept entry by a
-    binary search over the words' prefix counts, then its bit by a binary search over the
-    word's population counts below each bit.  Memory O(size + L/32): no array of length L
-    but ``keep`` itself, which XLA can fuse into the packing when it is computed elementwise.
+    By gathers, not a scatter: output k finds the block of 32 words holding the (k+1)-th
+    kept entry by a binary search over the blocks' prefix counts (L/1,024 of them, small
+    enough to stay in cache), the word within the block by counting the block's 32 prefix
+    counts ≤ k, and the bit by a binary search over the word's population counts below
+    each bit.  Memory O(size + L/32): no array of length L but ``keep`` itself, which XLA
+    fuses into the packing when it is computed elementwise (a 1,280-slot rebuild: 2.0
+    against 6.8 KB of temporaries per slot for a scatter from `exclusive_ranks`).
     """
     L = keep.shape[0]
     words, per_word, before = _words(keep)
+    W = words.shape[0]
     inclusive = before + per_word
+    blocks = jnp.pad(inclusive, (0, (-W) % 32), mode="edge").reshape(-1, 32)  # each block's inclusive counts
     k = jnp.arange(size, dtype=jnp.int32)
-    w = jnp.searchsorted(inclusive, k, side="right").astype(jnp.int32)  # first word with more than k before its end
-    found = w < words.shape[0]
-    w = jnp.minimum(w, words.shape[0] - 1)
+    blk = jnp.searchsorted(blocks[:, -1], k, side="right").astype(jnp.int32)  # first block with more than k
+    found = blk < blocks.shape[0]
+    blk = jnp.minimum(blk, blocks.shape[0] - 1)
+    w = jnp.minimum(32 * blk + jnp.sum(blocks[blk] <= k[:, None], axis=1, dtype=jnp.int32), W - 1)
     r, word = k - before[w], words[w]
     bit = jnp.zeros_like(k)
-    for step in (16, 8, 4, 2, 1):  # the largest b with fewer than r + 1 set bits below it: the r-th set bit
+    for step in (16, 8, 4, 2, 1):  # the largest b with at most r set bits below it: the (r+1)-th set bit
         up = bit + step
         bit = jnp.where(_below(word, up.astype(jnp.uint32)) <= r, up, bit)
     return jnp.where(found, 32 * w + bit, L), inclusive[-1]
