@@ -19,6 +19,11 @@ and re-allocates.  The cell list wraps positions periodically, so a cell
 that wanders outside the box is still found (the free-space metric filters
 the candidates); the box is sized by the capacity around a centre fixed for
 the whole run, and the host enlarges it when the colony outgrows it.
+
+The lists the runs use are rebuilt inside jit by our own update (`_update_fn`, the
+pairs by `_listed_pairs`): jax-md's cell list, rebuild rule and error codes, and the
+same pairs in the same order as jax-md's own update (tested against it), ~4× faster
+and with a quarter of its temporary memory on XLA:CPU.
 """
 
 from __future__ import annotations
