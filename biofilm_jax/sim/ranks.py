@@ -1,11 +1,17 @@
-"""Ranks of the kept entries of a mask: where a compaction puts each one.
+"""Compaction of a mask: the slot of each kept entry, or the entry of each slot.
 
-Every compaction in the stepper (the jax-md pairs of a rebuild, `neighbors`; the contact
-list of a prune and the pairs of new daughters, `contacts`) writes entry k of a bool mask
-to slot "number of kept entries before k".  ``jnp.cumsum`` gives that, but XLA:CPU lowers
-it as a reduce-window tree over all L entries, ~6 ns per entry (2.3 ms for the 368,640
-candidates of a 1,280-slot rebuild); `exclusive_ranks` gets the same integers from 32-bit
-words and their population counts, ~5× faster.
+Every compaction in the stepper writes the kept entries of a bool mask, in order, into a
+shorter buffer.  ``jnp.cumsum`` gives each entry's slot, but XLA:CPU lowers it as a
+reduce-window tree over all L entries, ~6 ns per entry (2.3 ms for the 368,640
+candidates of a 1,280-slot rebuild).  Both functions here pack the mask into 32-bit words
+and use their population counts, in exact integer arithmetic:
+
+* `exclusive_ranks` — each entry's slot, the same integers as ``cumsum(keep) − keep``,
+  ~5× faster; for a scatter (the contact list of a prune and the pairs of new daughters,
+  `contacts`);
+* `kept_indices` — each slot's entry, what ``jnp.nonzero(keep, size=…)`` gives, by
+  gathers with O(size + L/32) memory (the pairs of a jax-md list rebuild, `neighbors`,
+  where L is 9 × 32 candidates per slot).
 """
 
 from __future__ import annotations
