@@ -2,12 +2,13 @@
 
 Every compaction in the stepper writes the kept entries of a bool mask, in order, into a
 shorter buffer.  ``jnp.cumsum`` gives each entry's slot, but XLA:CPU lowers it as a
-reduce-window tree over all L entries, ~6 ns per entry (2.3 ms for the 368,640
-candidates of a 1,280-slot rebuild).  Both functions here pack the mask into 32-bit words
-and use their population counts, in exact integer arithmetic:
+reduce-window tree over all L entries, 6–16 ns per entry (2.3–6 ms for the 368,640
+candidates of a 1,280-slot rebuild, by machine load).  Both functions here pack the mask
+into 32-bit words and use their population counts, in exact integer arithmetic:
 
 * `exclusive_ranks` — each entry's slot, the same integers as ``cumsum(keep) − keep``,
-  ~5× faster; for a scatter (the contact list of a prune and the pairs of new daughters,
+  3.4× faster (1.74 against 5.97 ms for 368,640 entries, timed alternately, the machine
+  loaded); for a scatter (the contact list of a prune and the pairs of new daughters,
   `contacts`);
 * `kept_indices` — each slot's entry, what ``jnp.nonzero(keep, size=…)`` gives, by
   gathers with O(size + L/32) memory (the pairs of a jax-md list rebuild, `neighbors`,
