@@ -142,8 +142,7 @@ def _update_fn(box: tuple, cutoff: float, skin: float, capacity_multiplier: floa
     threshold_sq = (dr / jnp.float32(2)) ** 2
 
     def update(position, nbrs, **kwargs):
-        N, dim = position.shape
-        if kwargs or nbrs.cell_list_fn is None or nbrs.max_occupancy >= N * 3**dim * nbrs.cell_list_capacity:
+        if kwargs or nbrs.cell_list_fn is None:
             return reference(position, nbrs, **kwargs)  # not this layout's case: jax-md itself
 
         def rebuild(position_and_error):

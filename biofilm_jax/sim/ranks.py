@@ -1,7 +1,8 @@
 """Compaction of a mask: the slot of each kept entry, or the entry of each slot.
 
-Every compaction in the stepper writes the kept entries of a bool mask, in order, into a
-shorter buffer.  ``jnp.cumsum`` gives each entry's slot, but XLA:CPU lowers it as a
+A compaction writes the kept entries of a bool mask, in order, into a shorter buffer.
+``jnp.cumsum`` gives each entry's slot (the stepper still uses it over the N slots, for
+removals and divisions, where it is cheap), but XLA:CPU lowers it as a
 reduce-window tree over all L entries, 6–16 ns per entry (2.3–6 ms for the 368,640
 candidates of a 1,280-slot rebuild, by machine load).  Both functions here pack the mask
 into 32-bit words and use their population counts, in exact integer arithmetic:

@@ -283,8 +283,8 @@ def limit_step(cells: CellState, adv: Advance, max_move):
     (μm; `contacts.centre_line_move`) takes the fraction s = max_move/move of that step
     instead: r + s·Δr, and p = n + s·Δn renormalised.  Its move is recomputed exactly and
     is at most max_move / cos(θ/2), θ the angle the scheme's step turned n through
-    (|n' − n| ≤ |p − n|/|p| and |p| ≥ cos(θ/2): 1 + θ²/8 for a small turn; tests).  Every other cell keeps the scheme's (r, n) bit
-    for bit.  A linearly implicit step is only as good as its linearization, and what
+    (|n' − n| ≤ |p − n|/|p| and |p| ≥ cos(θ/2): 1 + θ²/8 for a small turn; tests).
+    Every other cell keeps the scheme's (r, n) bit for bit.  A linearly implicit step is only as good as its linearization, and what
     it leaves explicit (a clipped concave (z, n_z) surface mode, docs/coupled.md; the
     near-parallel closest-point jump of S6 and the φ'∇²δ curvature of the contacts) has
     almost no friction at η0/η1 ≤ 1e-4: there the step flings a lifted cell microns, or

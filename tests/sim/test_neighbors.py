@@ -313,3 +313,20 @@ def test_our_update_is_jax_mds_update(colony, dtype):
     b = jax.jit(jax.vmap(lambda x: reference(x, forced)))(batch)
     assert np.array_equal(np.asarray(a.idx), np.asarray(b.idx))
     assert np.array_equal(np.asarray(a.error.code), np.asarray(b.error.code))
+
+
+def test_a_pair_buffer_longer_than_the_candidates_lists_every_pair(colony):
+    """A list whose pair buffer holds more entries than there are candidates (96 slots ×
+    9 bins × its bin capacity, 9 here: 7,776) keeps its length through our rebuild: every
+    pair within the cutoff listed (the brute-force check), the rest padding, no overflow."""
+    grid, r, alive, _ = colony
+    rr, al = jnp.asarray(r), jnp.asarray(alive)
+    big = grid.allocate(rr, al, min_cell_capacity=8, max_occupancy=10_000)
+    assert CAP * 9 * big.cell_list_capacity < 10_000
+    assert np.asarray(big.idx).shape == (2, 10_000) and grid.overflows(big) == (False, False)
+    _check_pairs(grid, big, r, alive)
+    moved = r.copy()
+    moved[:N, :2] += np.random.default_rng(4).uniform(-1.0, 1.0, (N, 2))
+    new = big.update(_positions(grid, moved, alive))
+    assert np.asarray(new.idx).shape == (2, 10_000) and grid.overflows(new) == (False, False)
+    _check_pairs(grid, new, moved, alive)
