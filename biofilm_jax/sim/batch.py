@@ -265,6 +265,7 @@ class Batch(Run):
         if self.width == 1:  # one member on one device: the single run's program, no batch overhead
             c, nb, p, k = member(split, 0)
             out = run_chunk(c, nb, *shared[:3], p, shared[3], k, n_steps, self.opts, size)
+            self._called((c, nb, p, k, shared), dict(n_steps=n_steps, size=size))
             return jax.tree.map(lambda x: x[None], out)
         many = jax.process_count() > 1
         if many:
@@ -272,6 +273,7 @@ class Batch(Run):
         c, nb, p, k = split
         origin, park, skin, dt = shared
         out = run_chunk_batch(c, nb, origin, park, skin, p, dt, k, n_steps, self.opts, size, self.vector_width)
+        self._called((c, nb, p, k, shared), dict(n_steps=n_steps, size=size, width=self.vector_width, batch=True))
         if many:
             from jax.experimental import multihost_utils
 

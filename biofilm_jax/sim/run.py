@@ -39,8 +39,9 @@ from ..errors import NonFiniteStateError, RunFileError, Status, StepTooLargeErro
 from ..physics.growth import alpha_for_ids
 from ..physics.surface import is_vertical, touches_surface
 from . import checkpoint
-from .ahead import CompileAhead
+from .ahead import CompileAhead, signature
 from .colony import MAX_MOVE, StepOptions, empty_events, new_carry, run_chunk
+from .hostmem import release_free_memory
 from .integrate import first_nonfinite
 from .neighbors import NeighborGrid, contact_cutoff
 from .schemes import Adaptive, scheme_named
@@ -181,6 +182,7 @@ class Run:
         # with BIOFILM_JAX_COMPILE_AHEAD=1
         self.ahead = CompileAhead() if os.environ.get("BIOFILM_JAX_COMPILE_AHEAD", "0") == "1" else None
         self.euler_dt_max = None    # explicit Euler's stability bound 2/λ (s), computed when first needed (`check`)
+        self._programs = set()      # signatures of the chunk programs called so far (`_called`)
 
     # --- the first carry -------------------------------------------------------
     def founder_capacity(self) -> int:
@@ -247,7 +249,17 @@ class Run:
         the executable `compile_ahead` made for this signature, if there is one."""
         args, static = self._chunk_call(carry, self.nbrs, self.origin, self.park, n_steps)
         compiled = self.ahead.get(args, static) if self.ahead is not None and self.ahead.started else None
-        return compiled(*args) if compiled is not None else run_chunk(*args, **static)
+        out = compiled(*args) if compiled is not None else run_chunk(*args, **static)
+        self._called(args, static)
+        return out
+
+    def _called(self, args, static: dict) -> None:
+        """After a chunk call: the first call of a program compiled it, so hand the memory
+        the compiler freed back to the system (`hostmem`; ~360 MB per compile on XLA:CPU)."""
+        sig = signature(args, static)
+        if sig not in self._programs:
+            self._programs.add(sig)
+            release_free_memory()
 
     def compile_ahead(self, carry) -> None:
         """Start compiling, in the background (`ahead.CompileAhead`), the chunk at the
