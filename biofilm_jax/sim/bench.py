@@ -7,8 +7,13 @@ then the median of ``repeats`` timed chunks of ``steps`` steps (with
 ``block_until_ready``), reported as ms per step, cell-steps per second and
 wall time per simulated minute at the config's dt; also the jax-md pairs, the
 listed contacts (`contacts`) and the prunes in the last chunk, and the peak resident
-memory of the process after the row, with its growth since the first row per cell
-(with sizes in increasing order, each size's own peak; host memory, not a GPU's).
+memory of the process after the row (host memory, not a GPU's) in two forms: KB/cell,
+the peak above the process before the first row divided by the row's cells (fixed costs
+included: the compiler's ~360 MB working memory, the scene), and ΔKB/cell, the peak's
+growth from the previous, smaller size of the same dtype and scheme divided by the
+growth in cells — what one more cell costs.  The peak is a high-water mark, so ΔKB/cell
+means something only where the previous row set its own peak (sizes in increasing
+order, the first dtype and scheme).
 """
 
 from __future__ import annotations
@@ -55,7 +60,7 @@ def time_step(run, carry, steps: int, repeats: int, warmup: int = 0) -> dict:
 
 
 HEADER = (f"{'cells':>6} {'dtype':>8} {'scheme':>14} {'compile/s':>9} {'ms/step':>8} "
-          f"{'cell-steps/s':>12} {'s per sim-min':>13} {'pairs':>8} {'contacts':>8} {'prunes':>6} {'dt/s':>6} {'peak MB':>8} {'KB/cell':>7}")
+          f"{'cell-steps/s':>12} {'s per sim-min':>13} {'pairs':>8} {'contacts':>8} {'prunes':>6} {'dt/s':>6} {'peak MB':>8} {'KB/cell':>7} {'ΔKB/cell':>8}")
 
 
 def bench(sizes=(100, 1000, 5000), dtypes=("float32", "float64"), schemes=("semi_implicit", "euler"),
@@ -84,12 +89,17 @@ def bench(sizes=(100, 1000, 5000), dtypes=("float32", "float64"), schemes=("semi
         for scheme in schemes:
             for n_cells in ([None] if scene is not None else sizes):
                 row = _bench_row(n_cells, scene, dtype_name, scheme, mode, dt, steps, repeats, warmup)
-                row.update(peak_rss_mb=peak_rss_mb(), rss_base_mb=base,
-                           kb_per_cell=1e3 * (peak_rss_mb() - base) / row["cells"])
+                peak = peak_rss_mb()
+                prev = rows[-1] if rows and (rows[-1]["dtype"], rows[-1]["scheme"]) == (dtype_name, scheme) else None
+                row.update(peak_rss_mb=peak, rss_base_mb=base, kb_per_cell=1e3 * (peak - base) / row["cells"],
+                           kb_per_added_cell=(1e3 * (peak - prev["peak_rss_mb"]) / (row["cells"] - prev["cells"])
+                                              if prev is not None and row["cells"] > prev["cells"] else None))
                 rows.append(row)
+                marginal = row["kb_per_added_cell"]
                 out(f"{row['cells']:6d} {dtype_name:>8} {scheme:>14} {row['compile_s']:9.2f} {row['ms_per_step']:8.3f} "
                     f"{row['cell_steps_per_s']:12.3g} {row['s_per_sim_min']:13.3f} {row['pairs']:8d} "
-                    f"{row['contacts']:8d} {row['prunes']:6d} {row['dt']:6.3g} {row['peak_rss_mb']:8.0f} {row['kb_per_cell']:7.1f}")
+                    f"{row['contacts']:8d} {row['prunes']:6d} {row['dt']:6.3g} {row['peak_rss_mb']:8.0f} {row['kb_per_cell']:7.1f} "
+                    f"{'—' if marginal is None else f'{marginal:.1f}':>8}")
     return rows
 
 
