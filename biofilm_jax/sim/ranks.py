@@ -49,8 +49,10 @@ def kept_indices(keep, size: int):
     enough to stay in cache), the word within the block by counting the block's 32 prefix
     counts ≤ k, and the bit by a binary search over the word's population counts below
     each bit.  Memory O(size + L/32): no array of length L but ``keep`` itself, which XLA
-    fuses into the packing when it is computed elementwise (a 1,280-slot rebuild: 2.0
-    against 6.8 KB of temporaries per slot for a scatter from `exclusive_ranks`).
+    fuses into the packing when it is computed elementwise, and the (size, 32) comparison
+    of each output's block is fused into its count (a 1,280-slot rebuild, 32 outputs per
+    slot: 2.0 KB of temporaries per slot by `memory_analysis`, less than that comparison
+    alone would take, against 6.8 KB for a scatter from `exclusive_ranks`).
     """
     L = keep.shape[0]
     words, per_word, before = _words(keep)
