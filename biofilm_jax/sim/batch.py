@@ -14,7 +14,7 @@ its own seed.  A batch of B members runs as one program whose leading axis is th
   cell capacity, event-buffer size, jax-md pair buffer, cell-list bin size and contact-list
   size — grown (and the chunk redone, for all) when any member overflows, so that nothing
   is dropped; one neighbour grid (box and parking lattice) laid out over the union of the
-  colonies; one jax-md list per member at the common size (`NeighborGrid.allocate_batch`),
+  colonies; one jax-md list per member at the common size (sized on the host, `run.Run._allocate`),
   updated inside the vmapped scan; each member's contact list its own.  A member that
   fails (a NaN, a step too large) is recorded in `Batch.failed` with the error a single
   run would raise, and sits out the rest of the batch as an idle member: it does not spoil
@@ -235,9 +235,7 @@ class Batch(Run):
     def allocate(self, carries: list):
         """One jax-md list per member (idle members included) at common sizes, stacked."""
         cells = [c.cells for c in self._padded(carries)]
-        r, alive = jnp.stack([c.r for c in cells]), jnp.stack([c.alive for c in cells])
-        self._allocate(lambda occupancy: self.grid.allocate_batch(r, alive, self.cell_capacity, occupancy),
-                       cells[0].capacity)
+        self._allocate([self.grid.positions(c.r, c.alive) for c in cells], cells[0].capacity, members=len(cells))
 
     def outgrown(self, xy: dict) -> bool:
         """True when a live member's colony nears the edge of the grid's region; ``xy``:

@@ -39,6 +39,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..errors import Status
 from ..physics.energy import all_pairs
@@ -114,11 +115,14 @@ class Events:
 
 
 def empty_events(size: int, dtype) -> Events:
-    z = jnp.zeros((size,), dtype)
-    zi = jnp.full((size,), -1, jnp.int32)
+    """Event buffers of ``size`` entries, empty (host side: made in numpy and transferred,
+    so that a new size compiles nothing)."""
+    dtype = jax.dtypes.canonicalize_dtype(dtype)  # float64 is float32 without x64, as in jnp.zeros
+    z = jax.device_put(np.zeros((size,), dtype))
+    zi = jax.device_put(np.full((size,), -1, np.int32))
+    z3 = jax.device_put(np.zeros((size, 3), dtype))
     return Events(div_t=z, div_mother=zi, div_d1=zi, div_d2=zi, rem_t=z, rem_id=zi,
-                  rem_r=jnp.zeros((size, 3), dtype), rem_n=jnp.zeros((size, 3), dtype),
-                  rem_l=z, n_div=jnp.int32(0), n_rem=jnp.int32(0))
+                  rem_r=z3, rem_n=z3, rem_l=z, n_div=jnp.int32(0), n_rem=jnp.int32(0))
 
 
 @jax.tree_util.register_dataclass

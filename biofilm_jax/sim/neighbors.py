@@ -12,10 +12,13 @@ with the index N, which is what `energy.total_energy` takes as ``pairs``.
 jax-md has no mask: empty slots are *parked* on a lattice of their own in a
 band of the box beside the colony, spaced by more than the cutoff (so no
 parked slot has a neighbour and no cell-list bin holds more than one of
-them); they are also masked in the energy by ``alive``.  ``allocate`` is not
-jit-able: the host allocates (`NeighborGrid.allocate`), the jitted stepper
-calls ``update``, and the host checks ``did_buffer_overflow`` between chunks
-and re-allocates.  The cell list wraps positions periodically, so a cell
+them); they are also masked in the energy by ``alive``.  jax-md's ``allocate`` is
+not jit-able (its buffer sizes are static): the host sizes the buffers — a run
+(`run.Run._allocate`) counts the pairs on the host (`NeighborGrid.count_pairs`) and
+hands the chunk an empty list of those sizes (`NeighborGrid.empty_list`), which the
+chunk builds at its first step; `NeighborGrid.allocate` builds one on the host — the
+jitted stepper calls ``update``, and the host checks ``did_buffer_overflow`` between
+chunks and re-sizes.  The cell list wraps positions periodically, so a cell
 that wanders outside the box is still found (the free-space metric filters
 the candidates); the box is sized by the capacity around a centre fixed for
 the whole run, and the host enlarges it when the colony outgrows it.
@@ -164,13 +167,23 @@ def _update_fn(box: tuple, cutoff: float, skin: float, capacity_multiplier: floa
 _UPDATE_FNS: dict = {}
 
 
-def box_positions(r, alive, origin, park):
-    """(N, 2) positions fed to jax-md: live cells' in-plane centres shifted into the box by
-    ``origin`` (2,), empty slots at their parking places ``park`` (N, 2).  Traceable."""
-    import jax.numpy as jnp
+def jax_dtype(dtype):
+    """The dtype a jax array of ``dtype`` has (float64 is float32 without x64)."""
+    import jax
 
-    xy = r[:, :2] + jnp.asarray(origin, r.dtype)
-    return jnp.where(alive[:, None], xy, jnp.asarray(park, r.dtype))
+    return jax.dtypes.canonicalize_dtype(dtype)
+
+
+def box_positions(r, alive, origin, park, xp=None):
+    """(N, 2) positions fed to jax-md: live cells' in-plane centres shifted into the box by
+    ``origin`` (2,), empty slots at their parking places ``park`` (N, 2).  Traceable;
+    ``xp=numpy`` computes the same numbers on the host (one float add and a select, both
+    exact in IEEE arithmetic, so the bits are those of the traced version)."""
+    if xp is None:
+        import jax.numpy as xp
+
+    xy = r[:, :2] + xp.asarray(origin, r.dtype)
+    return xp.where(alive[:, None], xy, xp.asarray(park, r.dtype))
 
 
 def _build(empty, pos):
@@ -184,19 +197,6 @@ def _build(empty, pos):
 
 
 _BUILD = None
-
-
-def _build_batch(empty, pos):
-    """``empty.update(pos[k])`` for every member k of pos (B, N, 2), jitted and vmapped."""
-    global _BUILD_BATCH
-    if _BUILD_BATCH is None:
-        import jax
-
-        _BUILD_BATCH = jax.jit(jax.vmap(lambda x, nb: nb.update(x), in_axes=(0, None)))
-    return _BUILD_BATCH(pos, empty)
-
-
-_BUILD_BATCH = None
 
 
 def contact_cutoff(R: float, l_max: float) -> float:
@@ -280,10 +280,31 @@ class NeighborGrid:
                             capacity_multiplier=capacity_multiplier)
 
     def positions(self, r, alive):
-        """(capacity, 2) positions fed to jax-md: live cells in the box, empty slots parked.
+        """(capacity, 2) positions fed to jax-md: live cells in the box, empty slots parked
+        (`box_positions`, computed on the host and transferred: no program compiled)."""
+        import jax
 
-        Traceable (used inside the jitted stepper)."""
-        return box_positions(r, alive, self.origin, self.park)
+        r = np.asarray(r)
+        r = r.astype(jax_dtype(r.dtype), copy=False)
+        return jax.device_put(box_positions(r, np.asarray(alive), self.origin, self.park, xp=np))
+
+    def cell_capacity(self, pos, min_cell_capacity: int = 0) -> int:
+        """Cells per bin of a list for ``pos`` (`positions`): ``max(min_cell_capacity,
+        int(1.5 × fullest bin))`` (jax-md's own rule, topped up to a minimum)."""
+        return max(int(min_cell_capacity), int(self.fullest_bin(pos) * self.capacity_multiplier))
+
+    def count_pairs(self, pos) -> int:
+        """Pairs of ``pos`` (`positions`) closer than cutoff + skin: what a build lists,
+        counted on the host (a KD-tree, float64).  For sizing the pair buffer only: a pair
+        within round-off of that distance may count differently from the float32 build."""
+        from scipy.spatial import cKDTree
+
+        pos = np.asarray(pos, float)
+        pos = pos[np.all(np.isfinite(pos), axis=1)]
+        if len(pos) < 2:
+            return 0
+        tree = cKDTree(pos)
+        return int(tree.count_neighbors(tree, self.cutoff + self.skin) - len(pos)) // 2
 
     def allocate(self, r, alive, min_cell_capacity: int = 0, max_occupancy: int | None = None):
         """A jax-md neighbour list for the state, with fixed buffer sizes (host side).
@@ -302,26 +323,11 @@ class NeighborGrid:
         """
         pos = self.positions(r, alive)
         estimate = int(self.fullest_bin(pos) * self.capacity_multiplier)  # jax-md's own cell capacity
-        cap = max(int(min_cell_capacity), estimate)
+        cap = self.cell_capacity(pos, min_cell_capacity)
         if max_occupancy is None:
             nb = self.fns.allocate(pos, extra_capacity=cap - estimate)
             return dataclasses.replace(nb, cell_list_fn=self._cell_list_fn(nb.cell_list_fn))
         return _build(self.empty_list(pos.shape[0], cap, int(max_occupancy), pos.dtype), pos)
-
-    def allocate_batch(self, r, alive, min_cell_capacity: int, max_occupancy: int):
-        """One jax-md list per member of a batch, all with the same buffer sizes (host side).
-
-        r: (B, N, 3), alive: (B, N).  The cell list holds the most any member needs (the
-        rule of `allocate`), so that the lists stack into one pytree with a leading batch
-        axis, built by one vmapped update (`_build_batch`); check ``did_buffer_overflow``
-        (`overflows` ORs it over the members).
-        """
-        import jax.numpy as jnp
-
-        pos = jnp.stack([self.positions(r[k], alive[k]) for k in range(len(r))])
-        fullest = max(self.fullest_bin(p) for p in np.asarray(pos))
-        cap = max(int(min_cell_capacity), int(fullest * self.capacity_multiplier))
-        return _build_batch(self.empty_list(pos.shape[1], cap, int(max_occupancy), pos.dtype), pos)
 
     def _cell_list_fn(self, made=None):
         """jax-md's cell-list functions of this layout, one object per layout."""
@@ -335,12 +341,16 @@ class NeighborGrid:
     def empty_list(self, n: int, cell_capacity: int, max_occupancy: int, dtype):
         """A jax-md ``NeighborList`` of n positions with the given buffer sizes and no pairs,
         marked for a rebuild (its reference positions are infinitely far)."""
+        import jax
         import jax.numpy as jnp
 
         partition = jax_md_partition()
         assert np.all(self.cutoff + self.skin < self.box / 3.0)  # jax-md then uses a cell list
+        # made in numpy and transferred: eager jnp.full would compile a program per new size
+        idx = jax.device_put(np.full((2, max_occupancy), n, np.int32))
+        reference = jax.device_put(np.full((n, 2), np.inf, jax_dtype(dtype)))
         return partition.NeighborList(
-            jnp.full((2, max_occupancy), n, jnp.int32), jnp.full((n, 2), jnp.inf, dtype),
+            idx, reference,
             partition.PartitionError(jnp.zeros((), jnp.uint8)), cell_capacity, max_occupancy,
             partition.NeighborListFormat.OrderedSparse, self.cutoff + self.skin, self._cell_list_fn(),
             _update_fn(tuple(self.box.tolist()), self.cutoff, self.skin, self.capacity_multiplier))

@@ -217,22 +217,25 @@ class Run:
         self.allocate(carry)
 
     def allocate(self, carry):
-        """A jax-md list for the state; buffer sizes are fixed multiples of the capacity,
-        so that a run compiles once per capacity (and per buffer growth)."""
+        """A jax-md list sized for the state; buffer sizes are fixed multiples of the
+        capacity, so that a run compiles once per capacity (and per buffer growth)."""
         c = carry.cells
-        self._allocate(lambda occupancy: self.grid.allocate(c.r, c.alive, min_cell_capacity=self.cell_capacity,
-                                                            max_occupancy=occupancy), c.capacity)
+        self._allocate([self.grid.positions(c.r, c.alive)], c.capacity)
 
-    def _allocate(self, build, N: int):
-        """Keep ``build(max_occupancy)`` — one list, or a batch's stacked lists — with
-        ``pairs_per_slot`` at least 4/3 of the pairs found in every list (doubled until so)."""
-        while True:
-            nb = build(self.pairs_per_slot * N)
-            occ = int(np.max(np.sum(np.asarray(nb.idx)[..., 0, :] < N, axis=-1)))
-            if not NeighborGrid.overflows(nb)[1] and occ <= 0.75 * self.pairs_per_slot * N:
-                break
+    def _allocate(self, positions: list, N: int, members: int | None = None):
+        """An empty jax-md list (`NeighborGrid.empty_list`) for N slots, sized for the
+        positions of each list (one, or a batch's ``members``, stacked): ``pairs_per_slot``
+        doubled until the buffer holds 4/3 of the pairs of every list
+        (`NeighborGrid.count_pairs`), the cell list jax-md's rule on the fullest bin.  It
+        holds no pairs: a chunk rebuilds its list at its first step (`colony.run_chunk`),
+        so building it here too would only compile one more program per capacity."""
+        pairs = max(self.grid.count_pairs(p) for p in positions)
+        while pairs > 0.75 * self.pairs_per_slot * N:
             self.pairs_per_slot *= 2
-        self.cell_capacity = max(self.cell_capacity, nb.cell_list_capacity or 0)
+        self.cell_capacity = max(self.grid.cell_capacity(p, self.cell_capacity) for p in positions)
+        nb = self.grid.empty_list(N, self.cell_capacity, self.pairs_per_slot * N, self.dtype)
+        if members is not None:  # one list per member, stacked (leading batch axis)
+            nb = jax.tree.map(lambda x: jax.device_put(np.broadcast_to(np.asarray(x), (members,) + x.shape)), nb)
         self.nbrs = nb
         self.origin = jnp.asarray(self.grid.origin, self.dtype)
         self.park = jnp.asarray(self.grid.park, self.dtype)

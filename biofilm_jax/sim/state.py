@@ -61,8 +61,13 @@ class CellState:
 
         def padded(name):
             x = getattr(self, name)
-            fill = jnp.broadcast_to(jnp.asarray(EMPTY_SLOT[name], x.dtype), (pad,) + x.shape[1:])
-            return jnp.concatenate([x, fill])
+            if isinstance(x, jax.core.Tracer):  # inside a trace (`fit.gradients`)
+                fill = jnp.broadcast_to(jnp.asarray(EMPTY_SLOT[name], x.dtype), (pad,) + x.shape[1:])
+                return jnp.concatenate([x, fill])
+            # host side: padded in numpy and transferred (device_put) — eager jnp ops, and
+            # jnp.asarray of a numpy array too, compile a program per new shape
+            x = np.asarray(x)
+            return jax.device_put(np.concatenate([x, np.full((pad,) + x.shape[1:], EMPTY_SLOT[name], x.dtype)]))
 
         return CellState(**{f.name: padded(f.name) for f in dataclasses.fields(self)})
 

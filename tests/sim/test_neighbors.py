@@ -330,3 +330,87 @@ def test_a_pair_buffer_longer_than_the_candidates_lists_every_pair(colony):
     new = big.update(_positions(grid, moved, alive))
     assert np.asarray(new.idx).shape == (2, 10_000) and grid.overflows(new) == (False, False)
     _check_pairs(grid, new, moved, alive)
+
+
+def test_host_positions_are_the_traced_ones_bit_for_bit(colony):
+    """`NeighborGrid.positions` computes `box_positions` in numpy on the host (a float
+    add and a select: exact IEEE operations); the jitted stepper computes it with jnp.
+    The two must give the same bits, float32 and float64-input alike (the jax-md
+    reference positions, and so every rebuild decision, come from both)."""
+    import jax
+
+    grid, r, alive, _ = colony
+    rng = np.random.default_rng(3)
+    for rr in (r + rng.normal(0, 1e-3, r.shape), (r + rng.normal(0, 1e-3, r.shape)).astype(np.float32)):
+        host = np.asarray(grid.positions(rr, alive))
+        traced = np.asarray(jax.jit(box_positions)(jnp.asarray(rr), jnp.asarray(alive), grid.origin, grid.park))
+        assert host.dtype == traced.dtype
+        np.testing.assert_array_equal(host, traced)
+
+
+def test_count_pairs_is_the_number_a_build_lists(colony):
+    """`NeighborGrid.count_pairs` (a KD-tree on the host) sizes the pair buffer of a run
+    (`run.Run._allocate`); the reference is the number of pairs jax-md's own allocate
+    lists for the same positions (here, away from any round-off tie at the radius), and
+    for the moved colony, the brute-force count at cutoff + skin."""
+    grid, r, alive, nbrs = colony
+    pos = _positions(grid, r, alive)
+    assert grid.count_pairs(pos) == len(_listed(nbrs)) > N
+    moved = r + 0.4 * np.random.default_rng(5).standard_normal(r.shape) * np.array([1, 1, 0])
+    assert grid.count_pairs(_positions(grid, moved, alive)) == len(_brute(moved, alive, grid.cutoff + grid.skin))
+    assert grid.count_pairs(pos[:1]) == 0
+
+
+def test_a_new_size_compiles_nothing_on_the_host():
+    """What the host makes when a run grows — padded cells (`CellState.with_capacity`),
+    event buffers (`colony.empty_events`), box positions and an empty jax-md list of new
+    sizes — is made in numpy and transferred: no XLA program is compiled for it (eager
+    jnp ops, and jnp.asarray of a numpy array, compile one per new shape: ~50 small
+    compiles, ~4 s of a cold default run, before).  Checked by jax's compile log."""
+    import logging
+
+    import jax
+
+    from biofilm_jax.sim.colony import empty_events
+    from biofilm_jax.sim.state import make_state
+
+    rng = np.random.default_rng(0)
+    state = make_state(rng.uniform(0, 10, (5, 3)), [[1.0, 0, 0]] * 5, 1.0, 1e-4, capacity=7)
+    grid = NeighborGrid.build(np.asarray(state.r)[:, :2], 131, CUTOFF, SKIN)
+    compiled = []
+
+    class Log(logging.Handler):
+        def emit(self, record):
+            if record.getMessage().startswith("Compiling"):
+                compiled.append(record.getMessage()[:80])
+
+    log = logging.getLogger("jax")
+    handler = Log()
+    log.addHandler(handler)
+    try:
+        with jax.log_compiles(True):
+            grown = state.with_capacity(131)        # sizes no other test uses
+            empty_events(133, np.float32)
+            pos = grid.positions(grown.r, grown.alive)
+            grid.empty_list(131, 7, 137, pos.dtype)
+    finally:
+        log.removeHandler(handler)
+    assert compiled == []
+    assert grown.capacity == 131 and not bool(np.asarray(grown.alive)[5:].any())
+
+
+def test_host_padding_is_the_traced_padding():
+    """`CellState.with_capacity` pads in numpy on the host and with jnp inside a trace
+    (`fit.gradients` grows the capacity under jit): the same arrays, field by field."""
+    import jax
+
+    from biofilm_jax.sim.state import make_state
+
+    rng = np.random.default_rng(1)
+    state = make_state(rng.uniform(0, 10, (4, 3)), rng.normal(size=(4, 3)), 1.5, 2e-4, capacity=6)
+    host = state.with_capacity(10)
+    traced = jax.jit(lambda s: s.with_capacity(10))(state)
+    for name in ("r", "n", "l", "alpha", "alive", "id", "parent", "t_birth"):
+        a, b = np.asarray(getattr(host, name)), np.asarray(getattr(traced, name))
+        assert a.dtype == b.dtype, name
+        np.testing.assert_array_equal(a, b, err_msg=name)
