@@ -584,11 +584,11 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
             if carry.cells.capacity != capacity:
                 run.compile_ahead(carry)
             cells = checkpoint.cells_dict(carry.cells)
+            if run.grid.outgrown(cells["r"][:, :2]):
+                run.regrid(carry)  # before the checkpoint: it holds the grid the next chunk runs on
             if writer:
                 every = cfg.run.checkpoint_every
                 write_chunk(writer, carry, cells, run, (frame + 1 - frame0) % every == 0 or frame + 1 == run.n_frames)
-            if run.grid.outgrown(cells["r"][:, :2]):
-                run.regrid(carry)
             bar.show(carry, cells)
             if stop_after_frames is not None and written >= stop_after_frames:
                 break

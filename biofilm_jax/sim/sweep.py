@@ -226,16 +226,18 @@ def simulate_batch(members: list, out=None, *, progress=True, stop_after_frames=
             first = min(frames[k] for k in live)
             active = [k for k in live if frames[k] == first]
             carries = batch.advance(carries, batch.steps_left(carries[active[0]]), active)
+            done = {}
             for k in active:
                 if k in batch.failed:
                     files.close(k)
                     continue
                 frames[k] += 1
-                cells = checkpoint.cells_dict(carries[k].cells)
-                files.write(k, carries[k], cells, frames[k] == batch.n_frames, frames[k])
-                xy[k] = cells["r"][:, :2]
+                done[k] = checkpoint.cells_dict(carries[k].cells)
+                xy[k] = done[k]["r"][:, :2]
             if batch.outgrown(xy):
-                batch.regrid(carries)
+                batch.regrid(carries)  # before the checkpoints: they hold the grid the next chunk runs on
+            for k, cells in done.items():
+                files.write(k, carries[k], cells, frames[k] == batch.n_frames, frames[k])
             if _states(batch, frames) != states:  # (the frames themselves are in the files)
                 states = _states(batch, frames)
                 files.manifest(states)

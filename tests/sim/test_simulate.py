@@ -309,3 +309,46 @@ def test_a_cell_flung_off_the_surface_is_removed_not_a_step_too_large(mode):
         assert int(out.status) == 0 and int(out.n_removed) == 1
     else:
         assert int(out.status) & Status.TOO_FAR and int(out.n_removed) == 0
+
+
+def test_resume_after_a_regrid_is_bit_for_bit(tmp_path, monkeypatch):
+    """A frame after which the colony outgrew its grid: the host lays out a new grid
+    (`Run.regrid`) that the next chunk runs on, and the frame's checkpoint must hold that
+    grid — a resumed run rebuilds its lists from the checkpoint's grid, and the grid fixes
+    the order of the pair sums.  Forced here: `outgrown` says yes after frame ``AT``, and
+    that regrid moves the region's centre by 7 μm (a new layout, as a colony that outgrew
+    its region gets).  The run stopped after that frame and resumed must give the frames
+    of the uninterrupted run bit for bit (with the checkpoint written before the regrid,
+    the resumed chunks ran on the old grid and the cells differed)."""
+    from biofilm_jax.sim.neighbors import NeighborGrid
+
+    AT = 6
+    seen = {"frames": 0, "moved": False}
+    regrid = Run.regrid
+
+    def outgrown(self, xy):
+        seen["frames"] += 1
+        return seen["frames"] == AT
+
+    def moved_regrid(self, carry):
+        if seen["frames"] == AT and not seen["moved"]:
+            seen["moved"] = True
+            self.centre = self.centre + 7.0
+        regrid(self, carry)
+
+    monkeypatch.setattr(NeighborGrid, "outgrown", outgrown)
+    monkeypatch.setattr(Run, "regrid", moved_regrid)
+    cfg = cfg_for(t_end_h=2.5, capacity=64)
+    whole, part = tmp_path / "whole.h5", tmp_path / "part.h5"
+    simulate(cfg, whole, progress=False)
+    assert seen["moved"]
+    seen.update(frames=0, moved=False)
+    simulate(cfg, part, progress=False, stop_after_frames=AT)
+    assert seen["moved"]
+    resume(part, progress=False)
+    a, b = RunFile(part), RunFile(whole)
+    assert a.n_frames == b.n_frames
+    for k in (AT + 1, AT + 3, -1):
+        fa, fb = a.frame(k), b.frame(k)
+        assert np.array_equal(fa["id"], fb["id"])
+        assert np.array_equal(fa["r"], fb["r"]) and np.array_equal(fa["n"], fb["n"])
