@@ -322,8 +322,8 @@ class NeighborGrid:
         which it is static) is not recompiled for every new list.
         """
         pos = self.positions(r, alive)
-        estimate = int(self.fullest_bin(pos) * self.capacity_multiplier)  # jax-md's own cell capacity
-        cap = self.cell_capacity(pos, min_cell_capacity)
+        estimate = self.cell_capacity(pos)  # jax-md's own cell capacity
+        cap = max(int(min_cell_capacity), estimate)
         if max_occupancy is None:
             nb = self.fns.allocate(pos, extra_capacity=cap - estimate)
             return dataclasses.replace(nb, cell_list_fn=self._cell_list_fn(nb.cell_list_fn))
