@@ -60,14 +60,13 @@ class CellState:
             raise ValueError(f"capacity = {capacity} is not allowed: must be >= {self.capacity} slots")
 
         def padded(name):
+            # inside a trace (`fit.gradients`) with jnp; on the host in numpy, transferred
+            # with device_put — eager jnp ops, and jnp.asarray of a numpy array too,
+            # compile a program per new shape
             x = getattr(self, name)
-            if isinstance(x, jax.core.Tracer):  # inside a trace (`fit.gradients`)
-                fill = jnp.broadcast_to(jnp.asarray(EMPTY_SLOT[name], x.dtype), (pad,) + x.shape[1:])
-                return jnp.concatenate([x, fill])
-            # host side: padded in numpy and transferred (device_put) — eager jnp ops, and
-            # jnp.asarray of a numpy array too, compile a program per new shape
-            x = np.asarray(x)
-            return jax.device_put(np.concatenate([x, np.full((pad,) + x.shape[1:], EMPTY_SLOT[name], x.dtype)]))
+            xp = jnp if isinstance(x, jax.core.Tracer) else np
+            out = xp.concatenate([xp.asarray(x), xp.full((pad,) + x.shape[1:], xp.asarray(EMPTY_SLOT[name], x.dtype))])
+            return out if xp is jnp else jax.device_put(out)
 
         return CellState(**{f.name: padded(f.name) for f in dataclasses.fields(self)})
 

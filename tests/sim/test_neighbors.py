@@ -393,9 +393,12 @@ def test_a_new_size_compiles_nothing_on_the_host():
             empty_events(133, np.float32)
             pos = grid.positions(grown.r, grown.alive)
             grid.empty_list(131, 7, 137, pos.dtype)
+            made = list(compiled)
+            jnp.zeros(139) + 1.0                    # control: an eager op of a new shape is logged
     finally:
         log.removeHandler(handler)
-    assert compiled == []
+    assert made == []
+    assert compiled, "the compile log caught nothing: the check above would pass vacuously"
     assert grown.capacity == 131 and not bool(np.asarray(grown.alive)[5:].any())
 
 
