@@ -1,7 +1,7 @@
 """A colony grown from its founders to a target size: how the cost scales with N (issue 11.5).
 
     python benchmarks/scale.py [--target 10000] [--config configs/default.toml] [--dtype float32]
-                               [--set KEY=VALUE ...] [--json FILE]
+                               [--set KEY=VALUE ...] [--json FILE] [--checkpoint FILE.npz [--resume]]
 
 Drives `sim.run.Run` chunk by chunk (one frame of 150 steps at a time, as `simulate`
 does, without a file) until the colony holds ``--target`` surface cells (or ``--t-max-h``),
@@ -10,6 +10,12 @@ of the chunk, cell-steps per second (live cells × steps / wall), and the peak r
 memory so far.  At the end: the capacity changes and buffer growths (each one a
 compile), the total wall time, and a table of cost against N — wall per step binned by
 N, with the exponent of a power-law fit (1 = linear).  A measuring tool, not a test.
+
+A long growth (10^5 cells: hours) can be cut off: ``--checkpoint F.npz`` writes the
+run's checkpoint (`sim.checkpoint`, the state a run continues from bit for bit), the
+rows and the wall time so far every ``--checkpoint-every`` seconds of wall time (and at
+the end), each write atomic; ``--resume`` continues from it, and the totals then count
+the wall time of every part.  ``--json`` is rewritten after every frame.
 """
 
 from __future__ import annotations
@@ -36,8 +42,13 @@ def main(argv=None):
     ap.add_argument("--config", default="configs/default.toml")
     ap.add_argument("--dtype", default="float32", choices=["float32", "float64"])
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    ap.add_argument("--json", help="write the per-frame rows here")
+    ap.add_argument("--json", help="write the per-frame rows here (after every frame)")
+    ap.add_argument("--checkpoint", help="save the run here (.npz) every --checkpoint-every s of wall time")
+    ap.add_argument("--checkpoint-every", type=float, default=600.0, metavar="S")
+    ap.add_argument("--resume", action="store_true", help="continue from --checkpoint")
     args = ap.parse_args(argv)
+    if args.resume and not (args.checkpoint and os.path.exists(args.checkpoint)):
+        ap.error(f"--resume needs an existing --checkpoint file (got {args.checkpoint!r})")
 
     sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
     import jax
@@ -50,10 +61,33 @@ def main(argv=None):
 
     cfg = load_config(args.config, [f'run.dtype="{args.dtype}"', f"run.t_end_h={args.t_max_h}"] + args.set)
     run = Run(cfg)
-    carry = run.founders()
     R = float(cfg.params.R)
-    rows, events = [], []
-    wall0 = time.perf_counter()
+    rows, events, wall_before = [], [], 0.0
+    if args.resume:
+        with np.load(args.checkpoint) as z:
+            saved = json.loads(str(z["_scale"]))
+            carry = run.restore({k: z[k] for k in z.files if k != "_scale"}, saved["attrs"])
+        rows, events, wall_before = saved["rows"], [tuple(e) for e in saved["events"]], saved["wall_s"]
+        print(f"resumed at t = {float(carry.t) / 3600:.2f} h after {wall_before:.0f} s of earlier wall time", flush=True)
+    else:
+        carry = run.founders()
+
+    def save(wall_s):
+        if args.json:
+            with open(args.json + ".tmp", "w") as fh:
+                json.dump(dict(rows=rows, events=events, wall_s=wall_s), fh)
+            os.replace(args.json + ".tmp", args.json)
+
+    def save_checkpoint(wall_s):
+        arrays, attrs = checkpoint.checkpoint(carry, run)
+        meta = json.dumps(dict(attrs=attrs, rows=rows, events=events, wall_s=wall_s))
+        tmp = args.checkpoint + ".tmp.npz"
+        np.savez(tmp, _scale=np.array(meta), **arrays)
+        os.replace(tmp, args.checkpoint)
+
+    wall0 = time.perf_counter() - wall_before
+    compiles = True  # the first chunk of a process compiles its program (a resumed one too)
+    last_save = time.perf_counter()
     base_mb = peak_rss_mb()
     print(f"{'t/h':>6} {'alive':>7} {'surface':>7} {'capacity':>8} {'chunk s':>8} {'ms/step':>8} "
           f"{'cell-steps/s':>12} {'peak MB':>8}", flush=True)
@@ -69,18 +103,28 @@ def main(argv=None):
         new_sizes = (run.pairs_per_slot, run.contacts_per_slot, run.cell_capacity)
         if new_sizes != sizes:
             events.append((float(carry.t) / 3600, f"buffers (pairs/slot, contacts/slot, cell bin) {sizes} -> {new_sizes}"))
-        s = summarize_cells(checkpoint.cells_dict(carry.cells), R)
+        cells = checkpoint.cells_dict(carry.cells)
+        if run.grid.outgrown(cells["r"][:, :2]):
+            run.regrid(carry)  # as `sim.run.simulate` does
+        s = summarize_cells(cells, R)
         row = dict(t_h=float(carry.t) / 3600, alive=s["n_alive"], surface=s["n_surface"],
                    capacity=int(carry.cells.capacity), wall_s=wall, ms_per_step=1e3 * wall / k,
                    cell_steps_per_s=s["n_alive"] * k / wall, peak_mb=peak_rss_mb(),
-                   recompiled=carry.cells.capacity != cap or new_sizes != sizes)
+                   recompiled=compiles or carry.cells.capacity != cap or new_sizes != sizes)
+        compiles = False
         rows.append(row)
         print(f"{row['t_h']:6.2f} {row['alive']:7d} {row['surface']:7d} {row['capacity']:8d} {wall:8.2f} "
               f"{row['ms_per_step']:8.2f} {row['cell_steps_per_s']:12.3g} {row['peak_mb']:8.0f}"
               + ("  (recompiled)" if row["recompiled"] else ""), flush=True)
+        save(time.perf_counter() - wall0)
+        if args.checkpoint and time.perf_counter() - last_save > args.checkpoint_every:
+            save_checkpoint(time.perf_counter() - wall0)
+            last_save = time.perf_counter()
         if s["n_surface"] >= args.target:
             break
     total = time.perf_counter() - wall0
+    if args.checkpoint:
+        save_checkpoint(total)
     print(f"\nwall {total:.0f} s to t = {rows[-1]['t_h']:.2f} h, {rows[-1]['alive']} cells "
           f"({rows[-1]['surface']} on the surface), peak RSS {peak_rss_mb():.0f} MB "
           f"({1e3 * (peak_rss_mb() - base_mb) / max(1, rows[-1]['alive']):.1f} KB per live cell above the start)")
@@ -102,9 +146,7 @@ def main(argv=None):
             sel = (N >= lo) & (N < hi)
             if sel.any():
                 print(f"{lo:7d}-{hi:<7d} {sel.sum():6d} {np.median(ms[sel]):8.2f} {1e3 * np.median(ms[sel] / N[sel]):16.2f}")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(dict(rows=rows, events=events, wall_s=total), fh)
+    save(total)
 
 
 if __name__ == "__main__":
