@@ -150,7 +150,7 @@ def main(argv=None):
             sel = (N >= lo) & (N < hi)
             if sel.any():
                 print(f"{lo:7d}-{hi:<7d} {sel.sum():6d} {np.median(ms[sel]):8.2f} {1e3 * np.median(ms[sel] / N[sel]):16.2f}"
-                      f" {1e3 * np.median(cpu_ms[sel] / N[sel]):20.2f}")
+                      f" {1e3 * np.nanmedian(cpu_ms[sel] / N[sel]) if np.isfinite(cpu_ms[sel]).any() else np.nan:20.2f}")
     save(total)
 
 
