@@ -56,8 +56,26 @@ def stack(trees: list):
 
 
 def member(tree, k):
-    """Member k (an int, or an index array) of a stacked pytree."""
-    return jax.tree.map(lambda x: x[k], tree)
+    """Member k (an int, or an index array) of a stacked pytree.
+
+    A leaf sharded over several devices is read on the host (numpy) and indexed there:
+    indexing it on the devices is a program of its own on every device, with an
+    all-reduce, one per leaf and member after every chunk, and these were the only
+    collectives of a sharded batch. XLA:CPU aborts the process when a participant is 40 s
+    late to a rendezvous: the 4-device test of `tests/sim/test_batch.py` was killed so,
+    twice, on a loaded host. Read on the host, a batch holds no collective at all."""
+    def take(x):
+        if not (isinstance(x, jax.Array) and len(x.sharding.device_set) > 1):
+            return x[k]
+        if np.ndim(k) == 0:  # only the shard that holds member k
+            for shard in x.addressable_shards:
+                rows = shard.index[0] if shard.index else slice(None)
+                start, stop, _ = rows.indices(x.shape[0])
+                if start <= k < stop:
+                    return np.asarray(shard.data)[k - start]
+        return np.asarray(x)[k]
+
+    return jax.tree.map(take, tree)
 
 
 def device_mesh():

@@ -12,6 +12,7 @@ mid-chunk (the chunk redone for every member).
 import dataclasses
 import json
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -144,8 +145,19 @@ def test_four_host_devices_give_the_one_device_results(batch_run, tmp_path):
         np.savez({str(tmp_path / 'four.npz')!r}, **{{f"{{k}}_{{f}}": res.results[k].cells[f]
                  for k in range(3) for f in ("id", "r", "n")}})
     """)
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_ENABLE_X64="1")
+    dump = tmp_path / "hlo"
+    env = dict(os.environ, JAX_ENABLE_X64="1", XLA_FLAGS="--xla_force_host_platform_device_count=4 "
+               f"--xla_dump_to={dump} --xla_dump_hlo_as_text --xla_dump_hlo_pass_re=^$")
     subprocess.run([sys.executable, "-c", script], check=True, env=env, timeout=600)
+    # No program of the batch holds a collective: XLA:CPU aborts the process when one device
+    # is 40 s late to a rendezvous, and the members' reads after each chunk (`batch.member`)
+    # were all-reduces until they were made on the host (this test was killed so, twice, on
+    # a loaded host).  The control: the dump holds the chunk's program.
+    programs = {f.name: f.read_text() for f in dump.glob("*after_optimizations.txt")}
+    assert any("run_chunk_batch" in name for name in programs), sorted(programs)[:5]
+    collective = re.compile(r" (all-reduce|all-gather|all-to-all|collective-permute|reduce-scatter)(-start)?\(")
+    with_collectives = [name for name, text in programs.items() if collective.search(text)]
+    assert not with_collectives, with_collectives
     four = np.load(tmp_path / "four.npz")
     _, res, _ = batch_run
     for k in range(3):
