@@ -63,7 +63,8 @@ def member(tree, k):
     all-reduce, one per leaf and member after every chunk, and these were the only
     collectives of a sharded batch. XLA:CPU aborts the process when a participant is 40 s
     late to a rendezvous: the 4-device test of `tests/sim/test_batch.py` was killed so,
-    twice, on a loaded host. Read on the host, a batch holds no collective at all."""
+    twice, on a loaded host. Read on the host, a batch on one process holds no collective
+    (one over several processes gathers its results with ``process_allgather``)."""
     def take(x):
         if not (isinstance(x, jax.Array) and len(x.sharding.device_set) > 1):
             return x[k]
