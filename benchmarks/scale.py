@@ -104,10 +104,7 @@ def main(argv=None):
         new_sizes = (run.pairs_per_slot, run.contacts_per_slot, run.cell_capacity)
         if new_sizes != sizes:
             events.append((float(carry.t) / 3600, f"buffers (pairs/slot, contacts/slot, cell bin) {sizes} -> {new_sizes}"))
-        cells = checkpoint.cells_dict(carry.cells)
-        if run.grid.outgrown(cells["r"][:, :2]):
-            run.regrid(carry)  # as `sim.run.simulate` does
-        s = summarize_cells(cells, R)
+        s = summarize_cells(run.frame_cells(carry), R)  # (regridded if outgrown, as `simulate` does)
         row = dict(t_h=float(carry.t) / 3600, alive=s["n_alive"], surface=s["n_surface"],
                    capacity=int(carry.cells.capacity), wall_s=wall, cpu_s=cpu, ms_per_step=1e3 * wall / k,
                    cell_steps_per_s=s["n_alive"] * k / wall, peak_mb=peak_rss_mb(),

@@ -282,6 +282,16 @@ class Run:
         self.ahead.start(run_chunk, *self._chunk_call(nxt, nbrs, jnp.asarray(grid.origin, self.dtype),
                                                       jnp.asarray(grid.park, self.dtype), self.steps_per_frame))
 
+    def frame_cells(self, carry) -> dict:
+        """The live cells after a chunk (`checkpoint.cells_dict`), with a new grid laid out
+        first if the colony outgrew its grid — so that a checkpoint of this frame, written
+        after, holds the grid the next chunk runs on (the grid fixes the order of the pair
+        sums; a resumed run rebuilds its lists from it)."""
+        cells = checkpoint.cells_dict(carry.cells)
+        if self.grid.outgrown(cells["r"][:, :2]):
+            self.regrid(carry)
+        return cells
+
     def steps_left(self, carry) -> int:
         """Steps of the next chunk: one frame interval, or what is left of t_end."""
         return min(self.steps_per_frame, int(round((self.cfg.run.t_end - float(carry.t)) / self.dt)))
@@ -583,9 +593,7 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
             carry = run.advance(carry, k)
             if carry.cells.capacity != capacity:
                 run.compile_ahead(carry)
-            cells = checkpoint.cells_dict(carry.cells)
-            if run.grid.outgrown(cells["r"][:, :2]):
-                run.regrid(carry)  # before the checkpoint: it holds the grid the next chunk runs on
+            cells = run.frame_cells(carry)  # (regridded first if outgrown: the checkpoint holds the new grid)
             if writer:
                 every = cfg.run.checkpoint_every
                 write_chunk(writer, carry, cells, run, (frame + 1 - frame0) % every == 0 or frame + 1 == run.n_frames)

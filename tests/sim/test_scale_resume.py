@@ -8,6 +8,7 @@ import os
 import sys
 
 import numpy as np
+import pytest
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "benchmarks"))
 import scale  # noqa: E402
@@ -40,11 +41,8 @@ def test_a_resumed_growth_is_the_uninterrupted_one(tmp_path, capsys):
 
 
 def test_resume_without_a_checkpoint_is_one_clear_error(tmp_path, capsys):
-    try:
+    with pytest.raises(SystemExit) as e:
         scale.main(["--config", CONFIG, "--resume", "--checkpoint", str(tmp_path / "none.npz")])
-    except SystemExit as e:
-        assert e.code == 2
-    else:
-        raise AssertionError("no error")
+    assert e.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert "--resume needs an existing --checkpoint file" in err
