@@ -12,14 +12,19 @@ Two studies, each resumable (runs already on disk are reused):
                 semi_implicit 1, extrapolated 2, adaptive 2 per attempt).
   statistics    (b) whole default 10-h runs (`configs/default.toml`, float32) for each
                 (scheme, dt) and ≥ 4 seeds, through the CLI in subprocesses: onset time,
-                vertical fraction at 10 h, expansion speed (`analysis.sweep.member_row`)
-                and the total-variation distance between the pooled P(|n_z|) of the
-                surface cells at 10 h and the reference configuration's, with the seed
-                spread (the same distance between seeds of the reference itself is the
-                noise floor).
+                vertical fraction at 10 h, expansion speed, cells alive at 10 h and cells
+                born (`analysis.sweep.member_row`), and the total-variation distance
+                between the pooled P(|n_z|) of the surface cells at 10 h and the reference
+                configuration's (the finest semi-implicit dt), with the seed spread (the
+                same distance between seeds of the reference itself is the noise floor).
+                Each mean's shift from the reference is given in the seed s.d. pooled over
+                every configuration, and the cell counts and speed also paired by seed
+                (the runs of one seed share founders and every id-keyed draw, so a
+                systematic effect of the step shows through the seed spread).  The wall
+                time of seed 0 is measured again with every program cached.
 
     python benchmarks/work_precision.py trajectories --out /tmp/wp            # ~10 min
-    python benchmarks/work_precision.py statistics --out /tmp/wp --seeds 4    # ~40 min
+    python benchmarks/work_precision.py statistics --out /tmp/wp --seeds 4    # ~75 min (adaptive: ~55 of it)
     python benchmarks/work_precision.py report --out /tmp/wp --figure docs/work_precision.png
 
 A measuring tool, not a test.
@@ -46,12 +51,17 @@ TRAJ = [("euler", 0.25), ("euler", 0.5), ("euler", 1.0),
         ("semi_implicit", 4.0), ("extrapolated", 0.5), ("extrapolated", 1.0), ("extrapolated", 2.0),
         ("extrapolated", 4.0), ("extrapolated", 8.0), ("adaptive:1e-3", 10.0), ("adaptive:1e-4", 10.0)]
 REF = ("extrapolated", 0.0625)
-#: (scheme, dt s) of the statistics study; the first is the reference.
-STATS = [("semi_implicit", 1.0), ("semi_implicit", 2.0), ("semi_implicit", 4.0),
-         ("extrapolated", 4.0), ("extrapolated", 8.0), ("euler", 0.5)]
+#: (scheme, dt s) of the statistics study; the first (the finest semi-implicit dt) is the
+#: reference.
+STATS = [("semi_implicit", 0.5), ("semi_implicit", 1.0), ("semi_implicit", 2.0), ("semi_implicit", 4.0),
+         ("semi_implicit", 6.0), ("semi_implicit", 10.0), ("extrapolated", 4.0), ("extrapolated", 8.0),
+         ("euler", 0.5), ("adaptive:1e-3", 10.0)]
 #: the order the statistics runs are made in (the most needed first: a cut-short study
 #: still has whole seed sets of the default and its neighbours)
-STATS_ORDER = [1, 3, 2, 0, 4, 5]
+STATS_ORDER = [2, 6, 3, 1, 7, 8, 4, 5, 0, 9]
+#: the statistics of a whole run (`analysis.sweep.member_row`; n_total = alive + removed,
+#: every cell ever born)
+STAT_KEYS = ("t_onset_h", "vertical_fraction", "speed_um_per_h", "n_alive", "n_total")
 EVALS = {"euler": 1, "semi_implicit": 1, "extrapolated": 2}
 NZ_BINS = np.linspace(0.0, 1.0, 21)
 
@@ -121,21 +131,39 @@ def statistics(out: str, seeds: int, t_end_h: float, only=None) -> None:
     for scheme, dt in [STATS[k] for k in STATS_ORDER]:
         if only and f"{scheme}@{dt:g}" not in only:
             continue
+        name, _, tol = scheme.partition(":")
+
+        def cmd(path, seed):
+            return [exe, "run", os.path.join(ROOT, "configs", "default.toml"), "--out", path, "--quiet",
+                    "--set", f'run.scheme="{name}"', "--set", f"run.dt_s={dt}", "--set", f"run.seed={seed}",
+                    "--set", f"run.t_end_h={t_end_h}"] + (["--set", f"run.tol_R={tol}"] if tol else [])
+
         for seed in range(seeds):
             f = _run_file(out, scheme, dt, seed)
             if os.path.exists(f + ".done"):
                 continue
-            name, _, tol = scheme.partition(":")
-            cmd = [exe, "run", os.path.join(ROOT, "configs", "default.toml"), "--out", f, "--quiet",
-                   "--set", f'run.scheme="{name}"', "--set", f"run.dt_s={dt}", "--set", f"run.seed={seed}",
-                   "--set", f"run.t_end_h={t_end_h}"] + (["--set", f"run.tol_R={tol}"] if tol else [])
-            t0 = time.perf_counter()
-            p = subprocess.run(cmd, capture_output=True, text=True)
-            wall = time.perf_counter() - t0
-            msg = p.stderr.strip().splitlines()[-1] if p.returncode else ""
+            rc, wall, msg = _timed_run(cmd(f, seed))
             with open(f + ".done", "w") as fh:
-                json.dump(dict(rc=p.returncode, wall_s=wall, error=msg), fh)
-            print(f"{scheme:>14} dt={dt:g} seed={seed}: rc={p.returncode} {wall:.0f} s {msg}", flush=True)
+                json.dump(dict(rc=rc, wall_s=wall, error=msg), fh)
+            print(f"{scheme:>14} dt={dt:g} seed={seed}: rc={rc} {wall:.0f} s {msg}", flush=True)
+        # the cost to compare: seed 0 again, every program of it now in the compilation
+        # cache (the first runs' wall times mix in whichever compiles earlier runs had not made)
+        f = _run_file(out, scheme, dt, 0)
+        if os.path.exists(f + ".done") and not os.path.exists(f + ".warm"):
+            rc, wall, msg = _timed_run(cmd(f + ".again.h5", 0))
+            if os.path.exists(f + ".again.h5"):
+                os.remove(f + ".again.h5")
+            with open(f + ".warm", "w") as fh:
+                json.dump(dict(rc=rc, wall_s=wall, error=msg), fh)
+            print(f"{scheme:>14} dt={dt:g} seed=0 again (warm cache): rc={rc} {wall:.1f} s", flush=True)
+
+
+def _timed_run(cmd):
+    """(exit status, wall s, last error line) of a CLI run in a subprocess."""
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    return p.returncode, wall, (p.stderr.strip().splitlines() or [""])[-1] if p.returncode else ""
 
 
 def _nz_histogram(path):
@@ -174,13 +202,39 @@ def stats_table(out: str, seeds: int):
             walls.append(info["wall_s"])
         hists[(scheme, dt)] = hs
         ok = [r for r in rows if "failed" not in r]
+        warm = _run_file(out, scheme, dt, 0) + ".warm"
+        warm = json.load(open(warm)) if os.path.exists(warm) else {}
         entry = dict(scheme=scheme, dt=dt, runs=len(ok), failed=[r["failed"] for r in rows if "failed" in r],
-                     wall_s=float(np.median(walls)) if walls else None)
-        for key in ("t_onset_h", "vertical_fraction", "speed_um_per_h"):
+                     wall_s=float(np.median(walls)) if walls else None,
+                     warm_wall_s=warm.get("wall_s") if warm.get("rc") == 0 else None)
+        for r in ok:
+            r["n_total"] = r["n_alive"] + r["n_removed"]
+        for key in STAT_KEYS:
             xs = np.asarray([r[key] for r in ok if r[key] is not None], float)
             entry[key] = [float(xs.mean()), float(xs.std(ddof=1)) if len(xs) > 1 else None] if len(xs) else None
+            entry[key + "_by_seed"] = {int(r["seed"]): r[key] for r in ok}
         table.append(entry)
     ref = hists[STATS[0]]
+    base = table[0]
+    # the seed-to-seed s.d. of each statistic, pooled over every configuration (a property
+    # of the model; the s.d. of 4 seeds of one configuration is itself uncertain by ~40 %)
+    spread = {key: float(np.sqrt(np.mean([e[key][1] ** 2 for e in table if e[key] and e[key][1]])))
+              for key in STAT_KEYS if any(e[key] and e[key][1] for e in table)}
+    for entry in table:
+        # each mean's distance from the reference's, in the pooled seed s.d. ("within the
+        # seed spread": |shift| < 1)
+        entry["shift_in_sd"] = {key: (entry[key][0] - base[key][0]) / spread[key]
+                                for key in spread if entry[key] and base[key]}
+        entry["pooled_seed_sd"] = spread
+        # the same seeds with the reference, paired: the runs share their founders and
+        # every id-keyed draw, so a systematic effect of the step shows through the
+        # seed-to-seed spread (mean relative difference ± its standard error)
+        entry["paired_rel"] = {}
+        for key in ("n_alive", "n_total", "speed_um_per_h"):
+            a, b = entry[key + "_by_seed"], base[key + "_by_seed"]
+            d = np.asarray([(a[k] - b[k]) / b[k] for k in a if k in b and a[k] is not None and b[k]], float)
+            if len(d) > 1:
+                entry["paired_rel"][key] = [float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d)))]
     for entry in table:
         hs = hists[(entry["scheme"], entry["dt"])]
         if hs and ref:
@@ -204,13 +258,26 @@ def report(out: str, seeds: int, figure: str | None) -> None:
                   f"{r['max_dnz']:10.3g}")
     table = stats_table(out, seeds) if os.path.isdir(os.path.join(out, "stats")) else []
     fmt = lambda v, f: "—" if v is None else (f"{v[0]:{f}} ± {v[1]:{f}}" if v[1] is not None else f"{v[0]:{f}}")  # noqa: E731
-    print("\n(b) statistics of whole runs, mean ± seed s.d.")
-    print(f"{'scheme':>14} {'dt/s':>5} {'runs':>4} {'wall/s':>6} {'onset/h':>14} {'vert. 10 h':>14} "
-          f"{'speed um/h':>14} {'TV P(nz)':>8}")
+    print("\n(b) statistics of whole runs, mean ± seed s.d.; wall: the median first run of the seeds, "
+          "warm: seed 0 again, every program cached")
+    print(f"{'scheme':>14} {'dt/s':>5} {'runs':>4} {'wall/s':>6} {'warm/s':>6} {'onset/h':>12} {'vert. 10 h':>14} "
+          f"{'speed um/h':>12} {'alive 10 h':>11} {'TV P(nz)':>8} {'max|shift|/sd':>13}")
     for e in table:
-        print(f"{e['scheme']:>14} {e['dt']:5g} {e['runs']:4d} {e['wall_s'] or 0:6.0f} {fmt(e['t_onset_h'], '.2f'):>14} "
-              f"{fmt(e['vertical_fraction'], '.3f'):>14} {fmt(e['speed_um_per_h'], '.2f'):>14} "
-              f"{e.get('tv_pooled_vs_ref', float('nan')):8.3f}  {e['failed'][:1]}")
+        warm = "—" if e.get("warm_wall_s") is None else f"{e['warm_wall_s']:.1f}"
+        print(f"{e['scheme']:>14} {e['dt']:5g} {e['runs']:4d} {e['wall_s'] or 0:6.0f} {warm:>6} "
+              f"{fmt(e['t_onset_h'], '.2f'):>12} {fmt(e['vertical_fraction'], '.3f'):>14} "
+              f"{fmt(e['speed_um_per_h'], '.2f'):>12} {fmt(e['n_alive'], '.0f'):>11} "
+              f"{e.get('tv_pooled_vs_ref', float('nan')):8.3f} "
+              f"{max(map(abs, e['shift_in_sd'].values()), default=float('nan')):13.2f}  {e['failed'][:1]}")
+    print(f"\npaired with the reference {STATS[0]} (same seeds): mean relative difference ± s.e.")
+    print(f"{'scheme':>14} {'dt/s':>5} {'alive at 10 h':>16} {'cells born':>16} {'speed':>16}")
+    pct = lambda v: "—" if v is None else f"{100 * v[0]:+.1f} ± {100 * v[1]:.1f} %"  # noqa: E731
+    for e in table[1:]:
+        pr = e["paired_rel"]
+        print(f"{e['scheme']:>14} {e['dt']:5g} {pct(pr.get('n_alive')):>16} {pct(pr.get('n_total')):>16} "
+              f"{pct(pr.get('speed_um_per_h')):>16}")
+    if table and table[0].get("pooled_seed_sd"):
+        print("pooled seed s.d.: " + ", ".join(f"{k} {v:.3g}" for k, v in table[0]["pooled_seed_sd"].items()))
     if table and "tv_seed_vs_rest" in table[0]:
         print(f"noise floor: TV of one reference seed against the other seeds: "
               f"{table[0]['tv_seed_vs_rest'][0]:.3f} ± {table[0]['tv_seed_vs_rest'][1]:.3f}")
@@ -219,30 +286,55 @@ def report(out: str, seeds: int, figure: str | None) -> None:
         _figure(traj, table, figure)
 
 
+SCHEME_MARKERS = (("euler", "s"), ("semi_implicit", "o"), ("extrapolated", "^"), ("adaptive", "D"))
+
+
 def _figure(traj, table, path):
+    """(a) error against wall time and force evaluations, where the trajectories are on
+    disk; (b) each statistic's shift from the reference in pooled seed s.d., and the
+    paired difference of the cells born, against dt."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(1, 3 if table else 2, figsize=(14 if table else 10, 4.2))
-    for name, mk in (("euler", "s"), ("semi_implicit", "o"), ("extrapolated", "^"), ("adaptive", "D")):
-        rs = sorted([r for r in traj if "error" not in r and r["scheme"].startswith(name)], key=lambda r: r["dt"])
-        if rs:
-            for a, key in ((ax[0], "wall_s"), (ax[1], "force_evals")):
-                a.loglog([r[key] for r in rs], [r["rms_dr_R"] for r in rs], marker=mk, label=name)
-    ax[0].set(xlabel="wall time (s)", ylabel="RMS position error / R", title="(a) before the onset vs reference")
-    ax[1].set(xlabel="force evaluations", ylabel="RMS position error / R")
-    ax[0].legend()
+    traj = [r for r in traj if "error" not in r]
+    rows = 2 if traj and table else 1
+    fig, axes = plt.subplots(rows, 2, figsize=(11, 4.2 * rows), squeeze=False)
+    if traj:
+        ax = axes[0]
+        for name, mk in SCHEME_MARKERS:
+            rs = sorted([r for r in traj if r["scheme"].startswith(name)], key=lambda r: r["dt"])
+            if rs:
+                for a, key in ((ax[0], "wall_s"), (ax[1], "force_evals")):
+                    a.loglog([r[key] for r in rs], [r["rms_dr_R"] for r in rs], marker=mk, label=name)
+        ax[0].set(xlabel="wall time (s)", ylabel="RMS position error / R", title="(a) before the onset vs reference")
+        ax[1].set(xlabel="force evaluations", ylabel="RMS position error / R")
+        ax[0].legend()
     if table:
-        labels = [f"{e['scheme'][:5]}\n{e['dt']:g} s" for e in table]
-        for k, (key, lab) in enumerate((("t_onset_h", "onset (h)"), ("vertical_fraction", "vertical at 10 h"))):
-            m = [e[key][0] if e[key] else np.nan for e in table]
-            s = [e[key][1] or 0 if e[key] else 0 for e in table]
-            ax[2].errorbar(np.arange(len(table)) + 0.1 * k, m, yerr=s, fmt="o", capsize=3, label=lab)
-        ax[2].set_xticks(np.arange(len(table)), labels, fontsize=7)
-        ax[2].set(title="(b) whole runs, mean ± seed s.d.")
-        ax[2].legend()
+        ax = axes[-1]
+        labels = {"t_onset_h": "onset", "vertical_fraction": "vertical at 10 h", "speed_um_per_h": "speed",
+                  "n_alive": "alive at 10 h", "n_total": "cells born"}
+        for name, mk in SCHEME_MARKERS:
+            es = sorted([e for e in table if e["scheme"].startswith(name) and e["runs"] > 1], key=lambda e: e["dt"])
+            if not es:
+                continue
+            dts = [e["dt"] for e in es]
+            worst = [max(map(abs, e["shift_in_sd"].values()), default=np.nan) for e in es]
+            ax[0].semilogx(dts, worst, marker=mk, label=name)
+            born = [e["paired_rel"].get("n_total") for e in es]
+            ok = [k for k, b in enumerate(born) if b is not None]
+            ax[1].errorbar([dts[k] for k in ok], [100 * born[k][0] for k in ok], yerr=[100 * born[k][1] for k in ok],
+                           marker=mk, capsize=3, label=name)
+        ax[0].axhline(1.0, color="k", lw=0.8, ls="--")
+        ax[0].set(xlabel="dt (s)", ylabel="largest |shift| / pooled seed s.d.",
+                  title="(b) whole runs: " + ", ".join(labels.values()) + " vs " + f"{table[0]['scheme']} {table[0]['dt']:g} s")
+        ax[0].title.set_fontsize(8)
+        ax[1].set_xscale("log")
+        ax[1].axhline(0.0, color="k", lw=0.8)
+        ax[1].set(xlabel="dt (s)", ylabel="cells born by 10 h, paired diff. (%)",
+                  title="(b) same seeds as the reference: mean ± s.e.")
+        ax[1].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     print("wrote", path)
