@@ -48,8 +48,9 @@ sys.path.insert(0, ROOT)
 #: (scheme, dt s) of the trajectory study; the reference is REF.
 TRAJ = [("euler", 0.25), ("euler", 0.5), ("euler", 1.0),
         ("semi_implicit", 0.25), ("semi_implicit", 0.5), ("semi_implicit", 1.0), ("semi_implicit", 2.0),
-        ("semi_implicit", 4.0), ("extrapolated", 0.5), ("extrapolated", 1.0), ("extrapolated", 2.0),
-        ("extrapolated", 4.0), ("extrapolated", 8.0), ("adaptive:1e-3", 10.0), ("adaptive:1e-4", 10.0)]
+        ("semi_implicit", 4.0), ("semi_implicit", 6.0), ("semi_implicit", 10.0), ("extrapolated", 0.5),
+        ("extrapolated", 1.0), ("extrapolated", 2.0), ("extrapolated", 4.0), ("extrapolated", 8.0),
+        ("adaptive:1e-3", 10.0), ("adaptive:1e-4", 10.0)]
 REF = ("extrapolated", 0.0625)
 #: (scheme, dt s) of the statistics study; the first (the finest semi-implicit dt) is the
 #: reference.
@@ -297,6 +298,7 @@ def _figure(traj, table, path):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     traj = [r for r in traj if "error" not in r]
     rows = 2 if traj and table else 1
@@ -308,6 +310,8 @@ def _figure(traj, table, path):
             if rs:
                 for a, key in ((ax[0], "wall_s"), (ax[1], "force_evals")):
                     a.loglog([r[key] for r in rs], [r["rms_dr_R"] for r in rs], marker=mk, label=name)
+        for a in ax:
+            a.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax[0].set(xlabel="wall time (s)", ylabel="RMS position error / R", title="(a) before the onset vs reference")
         ax[1].set(xlabel="force evaluations", ylabel="RMS position error / R")
         ax[0].legend()
