@@ -185,6 +185,32 @@ def test_contact_list_run_follows_the_all_pairs_run():
     assert int(np.sum(listed_ok & (d < 2 * float(cfg.params.R)))) >= 20
 
 
+def test_contact_list_size_is_not_part_of_the_run():
+    """The padding entries of the contact list (slot index N) contribute exactly nothing,
+    and the pair sums run in entry order, so a list with more room gives the same run,
+    bit for bit — as long as neither size forces a re-prune (a division whose pairs do
+    not fit) or overflows (docs/performance.md).  The chunk divides ≥ 10 times, removes
+    a cell and re-prunes, so the division pairs and a prune's ranks are exercised."""
+    cfg, carry = dividing_colony()
+    out = []
+    for per_slot in (4, 7):
+        run = Run(cfg, jnp.float64, jax.random.PRNGKey(0))
+        run.contacts_per_slot = per_slot
+        run.regrid(carry)
+        new, ps = run.chunk(carry, 300)
+        assert ps.contacts.size == per_slot * carry.cells.capacity
+        assert not bool(ps.contacts.overflow) and not bool(ps.contacts.stale)
+        assert int(ps.contacts.count) < 4 * carry.cells.capacity  # neither size was full
+        out.append((new, ps))
+    (a, pa), (b, pb) = out
+    assert int(a.n_divisions) >= 10 and int(a.n_removed) == 1 and int(pa.contacts.n_prunes) >= 2
+    assert int(pa.contacts.n_prunes) == int(pb.contacts.n_prunes)
+    for name in ("r", "n", "l", "alpha", "alive", "id"):
+        np.testing.assert_array_equal(np.asarray(getattr(a.cells, name)), np.asarray(getattr(b.cells, name)))
+    k = int(pa.contacts.count)
+    np.testing.assert_array_equal(np.asarray(pa.contacts.pairs)[:, :k], np.asarray(pb.contacts.pairs)[:, :k])
+
+
 def pruned_run(cfg, carry, n_steps, size, batch=False):
     """The chunk with `PrunedPairs` (a contact list pruned from all pairs); with ``batch``
     two copies vmapped with the skip conditions ORed over them (axis "member")."""
