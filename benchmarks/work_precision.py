@@ -230,10 +230,12 @@ def stats_table(out: str, seeds: int):
         # the same seeds with the reference, paired: the runs share their founders and
         # every id-keyed draw, so a systematic effect of the step shows through the
         # seed-to-seed spread (mean relative difference ± its standard error)
+        # (the onset as a difference in hours, the others relative)
         entry["paired_rel"] = {}
-        for key in ("n_alive", "n_total", "speed_um_per_h"):
+        for key in ("t_onset_h", "n_alive", "n_total", "speed_um_per_h"):
             a, b = entry[key + "_by_seed"], base[key + "_by_seed"]
-            d = np.asarray([(a[k] - b[k]) / b[k] for k in a if k in b and a[k] is not None and b[k]], float)
+            d = np.asarray([(a[k] - b[k]) / (1.0 if key == "t_onset_h" else b[k])
+                            for k in a if k in b and a[k] is not None and b[k]], float)
             if len(d) > 1:
                 entry["paired_rel"][key] = [float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d)))]
     for entry in table:
@@ -271,11 +273,12 @@ def report(out: str, seeds: int, figure: str | None) -> None:
               f"{e.get('tv_pooled_vs_ref', float('nan')):8.3f} "
               f"{max(map(abs, e['shift_in_sd'].values()), default=float('nan')):13.2f}  {e['failed'][:1]}")
     print(f"\npaired with the reference {STATS[0]} (same seeds): mean relative difference ± s.e.")
-    print(f"{'scheme':>14} {'dt/s':>5} {'alive at 10 h':>16} {'cells born':>16} {'speed':>16}")
+    print(f"{'scheme':>14} {'dt/s':>5} {'onset (h)':>16} {'alive at 10 h':>16} {'cells born':>16} {'speed':>16}")
     pct = lambda v: "—" if v is None else f"{100 * v[0]:+.1f} ± {100 * v[1]:.1f} %"  # noqa: E731
     for e in table[1:]:
         pr = e["paired_rel"]
-        print(f"{e['scheme']:>14} {e['dt']:5g} {pct(pr.get('n_alive')):>16} {pct(pr.get('n_total')):>16} "
+        onset = "—" if pr.get("t_onset_h") is None else f"{pr['t_onset_h'][0]:+.2f} ± {pr['t_onset_h'][1]:.2f}"
+        print(f"{e['scheme']:>14} {e['dt']:5g} {onset:>16} {pct(pr.get('n_alive')):>16} {pct(pr.get('n_total')):>16} "
               f"{pct(pr.get('speed_um_per_h')):>16}")
     if table and table[0].get("pooled_seed_sd"):
         print("pooled seed s.d.: " + ", ".join(f"{k} {v:.3g}" for k, v in table[0]["pooled_seed_sd"].items()))
