@@ -12,8 +12,8 @@ Two studies, each resumable (runs already on disk are reused):
                 semi_implicit 1, extrapolated 2, adaptive 2 per attempt).
   statistics    (b) whole default 10-h runs (`configs/default.toml`, float32) for each
                 (scheme, dt) and ≥ 4 seeds, through the CLI in subprocesses: onset time,
-                vertical fraction at 10 h, expansion speed, cells alive at 10 h and cells
-                born (`analysis.sweep.member_row`), and the total-variation distance
+                vertical fraction at 10 h, expansion speed, cells alive at 10 h and
+                divisions (`analysis.sweep.member_row`), and the total-variation distance
                 between the pooled P(|n_z|) of the surface cells at 10 h and the reference
                 configuration's (the finest semi-implicit dt), with the seed spread (the
                 same distance between seeds of the reference itself is the noise floor).
@@ -60,9 +60,9 @@ STATS = [("semi_implicit", 0.5), ("semi_implicit", 1.0), ("semi_implicit", 2.0),
 #: the order the statistics runs are made in (the most needed first: a cut-short study
 #: still has whole seed sets of the default and its neighbours)
 STATS_ORDER = [2, 6, 3, 1, 7, 8, 4, 5, 0, 9]
-#: the statistics of a whole run (`analysis.sweep.member_row`; n_total = alive + removed,
-#: every cell ever born)
-STAT_KEYS = ("t_onset_h", "vertical_fraction", "speed_um_per_h", "n_alive", "n_total")
+#: the statistics of a whole run (`analysis.sweep.member_row`; n_divisions = alive + removed
+#: − 1: a division turns one cell into two, a removal takes one away)
+STAT_KEYS = ("t_onset_h", "vertical_fraction", "speed_um_per_h", "n_alive", "n_divisions")
 EVALS = {"euler": 1, "semi_implicit": 1, "extrapolated": 2}
 NZ_BINS = np.linspace(0.0, 1.0, 21)
 
@@ -209,7 +209,7 @@ def stats_table(out: str, seeds: int):
                      wall_s=float(np.median(walls)) if walls else None,
                      warm_wall_s=warm.get("wall_s") if warm.get("rc") == 0 else None)
         for r in ok:
-            r["n_total"] = r["n_alive"] + r["n_removed"]
+            r["n_divisions"] = r["n_alive"] + r["n_removed"] - 1
         for key in STAT_KEYS:
             xs = np.asarray([r[key] for r in ok if r[key] is not None], float)
             entry[key] = [float(xs.mean()), float(xs.std(ddof=1)) if len(xs) > 1 else None] if len(xs) else None
@@ -232,7 +232,7 @@ def stats_table(out: str, seeds: int):
         # seed-to-seed spread (mean relative difference ± its standard error)
         # (the onset as a difference in hours, the others relative)
         entry["paired_rel"] = {}
-        for key in ("t_onset_h", "n_alive", "n_total", "speed_um_per_h"):
+        for key in ("t_onset_h", "n_alive", "n_divisions", "speed_um_per_h"):
             a, b = entry[key + "_by_seed"], base[key + "_by_seed"]
             d = np.asarray([(a[k] - b[k]) / (1.0 if key == "t_onset_h" else b[k])
                             for k in a if k in b and a[k] is not None and b[k]], float)
@@ -273,12 +273,12 @@ def report(out: str, seeds: int, figure: str | None) -> None:
               f"{e.get('tv_pooled_vs_ref', float('nan')):8.3f} "
               f"{max(map(abs, e['shift_in_sd'].values()), default=float('nan')):13.2f}  {e['failed'][:1]}")
     print(f"\npaired with the reference {STATS[0]} (same seeds): mean relative difference ± s.e.")
-    print(f"{'scheme':>14} {'dt/s':>5} {'onset (h)':>16} {'alive at 10 h':>16} {'cells born':>16} {'speed':>16}")
+    print(f"{'scheme':>14} {'dt/s':>5} {'onset (h)':>16} {'alive at 10 h':>16} {'divisions':>16} {'speed':>16}")
     pct = lambda v: "—" if v is None else f"{100 * v[0]:+.1f} ± {100 * v[1]:.1f} %"  # noqa: E731
     for e in table[1:]:
         pr = e["paired_rel"]
         onset = "—" if pr.get("t_onset_h") is None else f"{pr['t_onset_h'][0]:+.2f} ± {pr['t_onset_h'][1]:.2f}"
-        print(f"{e['scheme']:>14} {e['dt']:5g} {onset:>16} {pct(pr.get('n_alive')):>16} {pct(pr.get('n_total')):>16} "
+        print(f"{e['scheme']:>14} {e['dt']:5g} {onset:>16} {pct(pr.get('n_alive')):>16} {pct(pr.get('n_divisions')):>16} "
               f"{pct(pr.get('speed_um_per_h')):>16}")
     if table and table[0].get("pooled_seed_sd"):
         print("pooled seed s.d.: " + ", ".join(f"{k} {v:.3g}" for k, v in table[0]["pooled_seed_sd"].items()))
@@ -296,7 +296,7 @@ SCHEME_MARKERS = (("euler", "s"), ("semi_implicit", "o"), ("extrapolated", "^"),
 def _figure(traj, table, path):
     """(a) error against wall time and force evaluations, where the trajectories are on
     disk; (b) each statistic's shift from the reference in pooled seed s.d., and the
-    paired difference of the cells born, against dt."""
+    paired difference of the divisions, against dt."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -321,7 +321,7 @@ def _figure(traj, table, path):
     if table:
         ax = axes[-1]
         labels = {"t_onset_h": "onset", "vertical_fraction": "vertical at 10 h", "speed_um_per_h": "speed",
-                  "n_alive": "alive at 10 h", "n_total": "cells born"}
+                  "n_alive": "alive at 10 h", "n_divisions": "divisions"}
         for name, mk in SCHEME_MARKERS:
             es = sorted([e for e in table if e["scheme"].startswith(name) and e["runs"] > 1], key=lambda e: e["dt"])
             if not es:
@@ -329,9 +329,9 @@ def _figure(traj, table, path):
             dts = [e["dt"] for e in es]
             worst = [max(map(abs, e["shift_in_sd"].values()), default=np.nan) for e in es]
             ax[0].semilogx(dts, worst, marker=mk, label=name)
-            born = [e["paired_rel"].get("n_total") for e in es]
-            ok = [k for k, b in enumerate(born) if b is not None]
-            ax[1].errorbar([dts[k] for k in ok], [100 * born[k][0] for k in ok], yerr=[100 * born[k][1] for k in ok],
+            div = [e["paired_rel"].get("n_divisions") for e in es]
+            ok = [k for k, b in enumerate(div) if b is not None]
+            ax[1].errorbar([dts[k] for k in ok], [100 * div[k][0] for k in ok], yerr=[100 * div[k][1] for k in ok],
                            marker=mk, capsize=3, label=name)
         ax[0].axhline(1.0, color="k", lw=0.8, ls="--")
         ax[0].set(xlabel="dt (s)", ylabel="largest |shift| / pooled seed s.d.",
@@ -339,7 +339,7 @@ def _figure(traj, table, path):
         ax[0].title.set_fontsize(8)
         ax[1].set_xscale("log")
         ax[1].axhline(0.0, color="k", lw=0.8)
-        ax[1].set(xlabel="dt (s)", ylabel="cells born by 10 h, paired diff. (%)",
+        ax[1].set(xlabel="dt (s)", ylabel="divisions by 10 h, paired diff. (%)",
                   title="(b) same seeds as the reference: mean ± s.e.")
         ax[1].legend(fontsize=8)
     fig.tight_layout()
