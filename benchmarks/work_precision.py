@@ -24,7 +24,7 @@ Two studies, each resumable (runs already on disk are reused):
                 time of seed 0 is measured again with every program cached.
 
     python benchmarks/work_precision.py trajectories --out /tmp/wp            # ~10 min
-    python benchmarks/work_precision.py statistics --out /tmp/wp --seeds 4    # ~75 min (adaptive: ~55 of it)
+    python benchmarks/work_precision.py statistics --out /tmp/wp --seeds 4    # ~2 h (adaptive: ~1.5 h of it)
     python benchmarks/work_precision.py report --out /tmp/wp --figure docs/work_precision.png
 
 A measuring tool, not a test.
@@ -221,12 +221,12 @@ def stats_table(out: str, seeds: int):
     # of the model; the s.d. of 4 seeds of one configuration is itself uncertain by ~40 %)
     spread = {key: float(np.sqrt(np.mean([e[key][1] ** 2 for e in table if e[key] and e[key][1]])))
               for key in STAT_KEYS if any(e[key] and e[key][1] for e in table)}
+    base["pooled_seed_sd"] = spread
     for entry in table:
         # each mean's distance from the reference's, in the pooled seed s.d. ("within the
         # seed spread": |shift| < 1)
         entry["shift_in_sd"] = {key: (entry[key][0] - base[key][0]) / spread[key]
                                 for key in spread if entry[key] and base[key]}
-        entry["pooled_seed_sd"] = spread
         # the same seeds with the reference, paired: the runs share their founders and
         # every id-keyed draw, so a systematic effect of the step shows through the
         # seed-to-seed spread (mean relative difference ± its standard error)
