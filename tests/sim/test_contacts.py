@@ -291,3 +291,26 @@ def test_contact_list_run_follows_the_all_pairs_run_extrapolated():
     np.testing.assert_array_equal(alive, np.asarray(dense.cells.alive))
     np.testing.assert_allclose(np.asarray(listed.cells.r)[alive], np.asarray(dense.cells.r)[alive], atol=1e-9)
     np.testing.assert_allclose(np.asarray(listed.cells.n)[alive], np.asarray(dense.cells.n)[alive], atol=1e-9)
+
+
+def test_a_list_too_small_is_grown_and_nothing_is_lost():
+    """A contact list too small for a prune's pairs (Status.CONTACT_LIST) is grown (×1.5
+    per slot, `Run.grow_buffers`) and the chunk redone from its start, until the pairs
+    fit: the run is then that of a roomy list, cell for cell.  (float64, 60 cells: where
+    the small list forced a re-prune the order of the pair sums differs, so positions
+    agree to round-off, not bit for bit.)"""
+    cfg, carry = dividing_colony(60)
+    out = []
+    for per_slot in (1, 4):
+        run = Run(cfg, jnp.float64, jax.random.PRNGKey(0))
+        run.contacts_per_slot = per_slot
+        run.regrid(carry)
+        out.append((run.advance(carry, 150), run))
+    (a, small), (b, roomy) = out
+    n = np.asarray(a.cells.alive)
+    assert roomy.contacts_per_slot == 4 and small.contacts_per_slot == 2  # 1 → 2: grown once
+    assert int(a.n_divisions) >= 5 and int(n.sum()) > 61
+    np.testing.assert_array_equal(n, np.asarray(b.cells.alive))
+    np.testing.assert_array_equal(np.asarray(a.cells.id), np.asarray(b.cells.id))
+    np.testing.assert_allclose(np.asarray(a.cells.r)[n], np.asarray(b.cells.r)[n], atol=1e-9)
+    np.testing.assert_allclose(np.asarray(a.cells.n)[n], np.asarray(b.cells.n)[n], atol=1e-9)
