@@ -7,9 +7,10 @@ Drives `sim.run.Run` chunk by chunk (one frame of 150 steps at a time, as `simul
 does, without a file) until the colony holds ``--target`` surface cells (or ``--t-max-h``),
 and prints for every frame: simulated time, live and surface cells, capacity, wall time
 and CPU time (all threads) of the chunk, cell-steps per second (live cells × steps /
-wall), and the peak resident memory so far.  At the end: the capacity changes and buffer growths (each one a
-compile), the total wall time, and a table of cost against N — wall per step binned by
-N (wall, and CPU time: the figure to read when other work shared the machine), with
+wall), the chunk's re-prunes of the contact list, and the peak resident memory so far.
+At the end: the capacity changes and buffer growths (each one a compile), the total wall
+time, and a table of cost against N — wall per step binned by N (wall, and CPU time: the
+figure to read when other work shared the machine; and re-prunes per 100 steps), with
 the exponent of a power-law fit (1 = linear).  A measuring tool, not a test.
 
 A long growth (10^5 cells: hours) can be cut off: ``--checkpoint F.npz`` writes the
@@ -91,7 +92,7 @@ def main(argv=None):
     last_save = time.perf_counter()
     base_mb = peak_rss_mb()
     print(f"{'t/h':>6} {'alive':>7} {'surface':>7} {'capacity':>8} {'chunk s':>8} {'cpu s':>7} {'ms/step':>8} "
-          f"{'cell-steps/s':>12} {'peak MB':>8}", flush=True)
+          f"{'cell-steps/s':>12} {'prunes':>6} {'peak MB':>8}", flush=True)
     while float(carry.t) < cfg.run.t_end - 1e-9:
         k = run.steps_left(carry)
         cap, sizes = carry.cells.capacity, (run.pairs_per_slot, run.contacts_per_slot, run.cell_capacity)
@@ -107,12 +108,12 @@ def main(argv=None):
         s = summarize_cells(run.frame_cells(carry), R)  # (regridded if outgrown, as `simulate` does)
         row = dict(t_h=float(carry.t) / 3600, alive=s["n_alive"], surface=s["n_surface"],
                    capacity=int(carry.cells.capacity), wall_s=wall, cpu_s=cpu, ms_per_step=1e3 * wall / k,
-                   cell_steps_per_s=s["n_alive"] * k / wall, peak_mb=peak_rss_mb(),
+                   cell_steps_per_s=s["n_alive"] * k / wall, prunes=int(run.n_prunes), peak_mb=peak_rss_mb(),
                    recompiled=compiles or carry.cells.capacity != cap or new_sizes != sizes)
         compiles = False
         rows.append(row)
         print(f"{row['t_h']:6.2f} {row['alive']:7d} {row['surface']:7d} {row['capacity']:8d} {wall:8.2f} {cpu:7.2f} "
-              f"{row['ms_per_step']:8.2f} {row['cell_steps_per_s']:12.3g} {row['peak_mb']:8.0f}"
+              f"{row['ms_per_step']:8.2f} {row['cell_steps_per_s']:12.3g} {row['prunes']:6d} {row['peak_mb']:8.0f}"
               + ("  (recompiled)" if row["recompiled"] else ""), flush=True)
         save(time.perf_counter() - wall0)
         if args.checkpoint and time.perf_counter() - last_save > args.checkpoint_every:
@@ -136,18 +137,23 @@ def main(argv=None):
         # CPU time of the process per step (all threads): what a chunk costs whatever else runs
         cpu_ms = np.array([r["cpu_s"] * r["ms_per_step"] / r["wall_s"] if "cpu_s" in r else np.nan
                            for r in steady])
+        # re-prunes of the contact list per 100 steps (a prune costs about one step's work)
+        prunes = np.array([100 * r["prunes"] * r["ms_per_step"] / (1e3 * r["wall_s"]) if "prunes" in r else np.nan
+                           for r in steady])
         slope, icpt = np.polyfit(np.log(N), np.log(ms), 1)
         big = N >= 0.1 * N.max()
         slope_big = np.polyfit(np.log(N[big]), np.log(ms[big]), 1)[0] if big.sum() >= 3 else math.nan
         print(f"\ncost against N (frames without a recompile): ms/step ∝ N^{slope:.2f} over all, "
               f"N^{slope_big:.2f} over N ≥ {0.1 * N.max():.0f}")
         edges = np.unique(np.geomspace(N.min(), N.max() + 1, 8).astype(int))
-        print(f"{'N range':>15} {'frames':>6} {'ms/step':>8} {'μs per cell-step':>16} {'CPU μs per cell-step':>20}")
+        print(f"{'N range':>15} {'frames':>6} {'ms/step':>8} {'μs per cell-step':>16} {'CPU μs per cell-step':>20}"
+              f" {'prunes/100 steps':>16}")
         for lo, hi in zip(edges[:-1], edges[1:]):
             sel = (N >= lo) & (N < hi)
             if sel.any():
                 print(f"{lo:7d}-{hi:<7d} {sel.sum():6d} {np.median(ms[sel]):8.2f} {1e3 * np.median(ms[sel] / N[sel]):16.2f}"
-                      f" {1e3 * np.nanmedian(cpu_ms[sel] / N[sel]) if np.isfinite(cpu_ms[sel]).any() else np.nan:20.2f}")
+                      f" {1e3 * np.nanmedian(cpu_ms[sel] / N[sel]) if np.isfinite(cpu_ms[sel]).any() else np.nan:20.2f}"
+                      f" {np.nanmedian(prunes[sel]) if np.isfinite(prunes[sel]).any() else np.nan:16.1f}")
     save(total)
 
 

@@ -183,6 +183,7 @@ class Run:
         self.ahead = CompileAhead() if os.environ.get("BIOFILM_JAX_COMPILE_AHEAD", "0") == "1" else None
         self.euler_dt_max = None    # explicit Euler's stability bound 2/λ (s), computed when first needed (`check`)
         self._programs = set()      # signatures of the chunk programs called so far (`_called`)
+        self.n_prunes = 0           # re-prunes of the contact list in the last chunk (`advance`)
 
     # --- the first carry -------------------------------------------------------
     def founder_capacity(self) -> int:
@@ -308,6 +309,7 @@ class Run:
             start = self._grow(start, new, ps, status)
         self.check(start, new, n_steps)
         self.nbrs = ps.nbrs
+        self.n_prunes = ps.contacts.n_prunes  # (device scalar: re-prunes in the chunk, for benchmarks)
         return new
 
     def chunk_start(self, carry):
