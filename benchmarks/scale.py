@@ -84,7 +84,7 @@ def main(argv=None):
         arrays, attrs = checkpoint.checkpoint(carry, run)
         meta = json.dumps(dict(attrs=attrs, rows=rows, events=events, wall_s=wall_s))
         tmp = args.checkpoint + ".tmp.npz"
-        np.savez(tmp, _scale=np.array(meta), **arrays)
+        np.savez_compressed(tmp, _scale=np.array(meta), **arrays)  # (~3× smaller: empty slots, the rows)
         os.replace(tmp, args.checkpoint)
 
     wall0 = time.perf_counter() - wall_before
