@@ -108,7 +108,7 @@ def main(argv=None):
         s = summarize_cells(run.frame_cells(carry), R)  # (regridded if outgrown, as `simulate` does)
         row = dict(t_h=float(carry.t) / 3600, alive=s["n_alive"], surface=s["n_surface"],
                    capacity=int(carry.cells.capacity), wall_s=wall, cpu_s=cpu, ms_per_step=1e3 * wall / k,
-                   cell_steps_per_s=s["n_alive"] * k / wall, prunes=int(run.n_prunes), peak_mb=peak_rss_mb(),
+                   cell_steps_per_s=s["n_alive"] * k / wall, steps=k, prunes=int(run.n_prunes), peak_mb=peak_rss_mb(),
                    recompiled=compiles or carry.cells.capacity != cap or new_sizes != sizes)
         compiles = False
         rows.append(row)
@@ -138,8 +138,7 @@ def main(argv=None):
         cpu_ms = np.array([r["cpu_s"] * r["ms_per_step"] / r["wall_s"] if "cpu_s" in r else np.nan
                            for r in steady])
         # re-prunes of the contact list per 100 steps (a prune costs about one step's work)
-        prunes = np.array([100 * r["prunes"] * r["ms_per_step"] / (1e3 * r["wall_s"]) if "prunes" in r else np.nan
-                           for r in steady])
+        prunes = np.array([100 * r["prunes"] / r["steps"] if "prunes" in r else np.nan for r in steady])
         slope, icpt = np.polyfit(np.log(N), np.log(ms), 1)
         big = N >= 0.1 * N.max()
         slope_big = np.polyfit(np.log(N[big]), np.log(ms[big]), 1)[0] if big.sum() >= 3 else math.nan

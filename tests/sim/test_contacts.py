@@ -309,7 +309,7 @@ def test_a_list_too_small_is_grown_and_nothing_is_lost():
     (a, small), (b, roomy) = out
     n = np.asarray(a.cells.alive)
     assert roomy.contacts_per_slot == 4 and small.contacts_per_slot == 2  # 1 → 2: grown once
-    assert int(a.n_divisions) >= 5 and int(n.sum()) > 61
+    assert int(a.n_divisions) >= 5 and int(n.sum()) > 61  # (61 cells at the start: the disc and the detached one)
     np.testing.assert_array_equal(n, np.asarray(b.cells.alive))
     np.testing.assert_array_equal(np.asarray(a.cells.id), np.asarray(b.cells.id))
     np.testing.assert_allclose(np.asarray(a.cells.r)[n], np.asarray(b.cells.r)[n], atol=1e-9)
