@@ -48,7 +48,8 @@ def checkpoint(carry, run) -> tuple[dict, dict]:
     attrs = {"t": float(carry.t), "next_id": int(carry.next_id), "n_removed": int(carry.n_removed),
              "n_divisions": int(carry.n_divisions), "event_size": int(carry.events.div_t.shape[0]),
              "h": float(carry.h), "n_substeps": int(carry.n_substeps), "t0": float(carry.t0),
-             "steps": int(carry.steps), "n_limited": int(carry.n_limited)}
+             "steps": int(carry.steps), "n_limited": int(carry.n_limited),
+             "n_deferred": int(carry.n_deferred)}
     attrs.update({name: int(getattr(run, name)) for name in BUFFER_SIZES})
     return arrays, attrs
 
@@ -64,4 +65,4 @@ def restore(arrays: dict, attrs: dict, dtype, dt: float):
                      n_removed=attrs["n_removed"], n_divisions=attrs["n_divisions"],
                      n_substeps=attrs.get("n_substeps", 0), event_size=int(attrs["event_size"]),
                      t0=attrs.get("t0"), steps=int(attrs.get("steps", 0)),  # (older checkpoints: from t)
-                     n_limited=int(attrs.get("n_limited", 0)))
+                     n_limited=int(attrs.get("n_limited", 0)), n_deferred=int(attrs.get("n_deferred", 0)))

@@ -47,6 +47,7 @@ from ..physics.growth import alpha_for_ids, daughter_positions, grow_length, nor
 from ..physics.surface import touches_surface
 from .contacts import DensePairs, ListedPairs, PrunedPairs, empty_contacts
 from .loops import any_member, repeated
+from .ranks import kept_indices
 from .schemes import Scheme, SemiImplicit, limit_step, scheme_named
 from .state import CellState
 
@@ -143,10 +144,11 @@ class SimCarry:
     h: Any            # "adaptive": current substep (s)
     n_substeps: Any   # "adaptive": substeps taken (accepted + rejected)
     n_limited: Any    # int32: cell-steps shortened by the trust region (`StepOptions.max_step`)
+    n_deferred: Any   # int32: cell-steps a due division waited (more due than `division_batch`)
 
 
 def new_carry(cells: CellState, *, h, t=0.0, next_id=None, n_removed=0, n_divisions=0, n_substeps=0,
-              event_size: int | None = None, t0=None, steps=0, n_limited=0) -> SimCarry:
+              event_size: int | None = None, t0=None, steps=0, n_limited=0, n_deferred=0) -> SimCarry:
     """A carry for ``cells`` with empty event buffers (default size: the capacity, at
     least 64) and a clear status; ``next_id`` defaults to one past the largest id; the
     clock counts ``steps`` from ``t0`` (default: from t)."""
@@ -158,7 +160,8 @@ def new_carry(cells: CellState, *, h, t=0.0, next_id=None, n_removed=0, n_divisi
                     steps=jnp.int32(steps), next_id=jnp.int32(next_id),
                     n_removed=jnp.int32(n_removed), n_divisions=jnp.int32(n_divisions),
                     status=jnp.int32(0), max_move=jnp.asarray(0.0, dtype), events=empty_events(size, dtype),
-                    h=jnp.asarray(h, dtype), n_substeps=jnp.int32(n_substeps), n_limited=jnp.int32(n_limited))
+                    h=jnp.asarray(h, dtype), n_substeps=jnp.int32(n_substeps), n_limited=jnp.int32(n_limited),
+                    n_deferred=jnp.int32(n_deferred))
 
 
 def detached(r, n, l, R):
@@ -193,50 +196,75 @@ def _remove_detached(cells: CellState, r, n, t, ev: Events, R):
     return cells.alive & ~gone, dataclasses.replace(ev, n_rem=ev.n_rem + n_gone), n_gone
 
 
+def division_batch(capacity: int) -> int:
+    """The most cells that divide in one step at this capacity: max(64, capacity/8), at most
+    the capacity.  The division branch works on this many compacted mothers, not on every
+    slot; a cell due beyond it waits a step (`_divide`), which no run of the repository's
+    configs has needed (``SimCarry.n_deferred``)."""
+    return min(capacity, max(64, capacity // 8))
+
+
 def _divide(before: CellState, next_id, t, ev: Events, params, key, opts: StepOptions):
     """Division of every live cell with ℓ ≥ ℓ_div (S1–S5; module docstring) into free slots.
 
     ``before`` holds the moved, grown cells (alive after removal).  Daughter ``a`` keeps
-    the mother's slot, daughter ``b`` takes the rank-th free slot (prefix sums over the
-    dividing mask); a cell finding no free slot does not divide and raises
+    the mother's slot, daughter ``b`` takes the rank-th free slot (ranks by slot order
+    over the dividing mask); a cell finding no free slot does not divide and raises
     ``Status.CELL_SLOTS`` (the host grows the capacity and redoes the chunk).
-    Returns (cells, ev, n_new, status bits, target slots (N,), divided (N,) bool).
+
+    The work is done on the mothers compacted into K = `division_batch` entries (their
+    slots by `ranks.kept_indices`, gathers), so its cost, and that of the id-keyed draws,
+    goes with K, not with the N slots: at 1,000 cells about one cell in 1,500 divides in a
+    step of 2 s.  Mothers beyond the first K (by slot) are *deferred*: they stay as they
+    are, still longer than ℓ_div, and divide at the next step (S4's overshoot is then
+    shared by the daughters, ℓ_d = (ℓ − 2R)/2); they are counted, not lost.
+    Returns (cells, ev, n_new, status bits, target slots (N,), divided (N,) bool,
+    n_deferred).
     """
     c, N, E = before, before.capacity, ev.div_t.shape[0]
-    r, n, l, alive = c.r, c.n, c.l, c.alive
-    dividing = alive & (l >= params.l_div)
-    rank = jnp.cumsum(dividing, dtype=jnp.int32) - 1
-    free_slots = jnp.nonzero(~alive, size=N, fill_value=N)[0]
-    n_free = jnp.sum(~alive, dtype=jnp.int32)
-    ok = dividing & (rank < n_free)
-    status = jnp.where(jnp.any(dividing & ~ok), jnp.int32(Status.CELL_SLOTS), jnp.int32(0))
-    target = jnp.where(ok, free_slots[jnp.clip(rank, 0, N - 1)], N)
+    K = division_batch(N)
+    alive = c.alive
+    dividing = alive & (c.l >= params.l_div)
+    mothers, n_dividing = kept_indices(dividing, K)   # (K,) slots in slot order, N beyond the last
+    free, n_free = kept_indices(~alive, K)             # (K,) the first K free slots
+    k = jnp.arange(K, dtype=jnp.int32)
+    ok_k = (k < n_dividing) & (k < n_free)             # k is the mother's rank
+    status = jnp.where(jnp.minimum(n_dividing, K) > n_free, jnp.int32(Status.CELL_SLOTS), jnp.int32(0))
+    n_deferred = jnp.maximum(n_dividing - K, 0)
+    m = jnp.where(ok_k, mothers, N)                    # N: dropped by the scatters below
+    tgt = jnp.where(ok_k, free, N)
+    g = jnp.minimum(m, N - 1)
+    r, n, l = c.r[g], c.n[g], c.l[g]
     l_d = 0.5 * (l - 2.0 * params.R)
     r_plus, r_minus = daughter_positions(r, n, l_d, params.R)
-    id_a = next_id + 2 * rank
+    id_a = next_id + 2 * k
     id_b = id_a + 1
-    n_new = jnp.sum(ok, dtype=jnp.int32)
-    alpha_a = alpha_for_ids(key, jnp.where(ok, id_a, 0), params)
-    alpha_b = alpha_for_ids(key, jnp.where(ok, id_b, 0), params)
+    n_new = jnp.sum(ok_k, dtype=jnp.int32)
+    alpha_a = alpha_for_ids(key, jnp.where(ok_k, id_a, 0), params)
+    alpha_b = alpha_for_ids(key, jnp.where(ok_k, id_b, 0), params)
     n_a, n_b = n, n
     if opts.division_angle_sd > 0:
         key_turn = jax.random.fold_in(key, 2**31 - 1)
         turn = lambda v, ids: _turn_about_z(  # noqa: E731
-            v, opts.division_angle_sd * normal_by_id(key_turn, jnp.where(ok, ids, 0), n.dtype))
+            v, opts.division_angle_sd * normal_by_id(key_turn, jnp.where(ok_k, ids, 0), n.dtype))
         n_a, n_b = turn(n, id_a), turn(n, id_b)
-    okc = ok[:, None]
+
+    def both(x, at_mother, at_target):
+        return _scatter(_scatter(x, m, at_mother), tgt, at_target)
+
+    tk = jnp.broadcast_to(t, (K,))
+    mother_id = c.id[g]
     cells = CellState(
-        r=_scatter(jnp.where(okc, r_plus, r), target, r_minus),
-        n=_scatter(jnp.where(okc, n_a, n), target, n_b),
-        l=_scatter(jnp.where(ok, l_d, l), target, l_d),
-        alpha=_scatter(jnp.where(ok, alpha_a, c.alpha), target, alpha_b),
-        alive=_scatter(alive, target, jnp.ones((N,), bool)),
-        id=_scatter(jnp.where(ok, id_a, c.id), target, id_b),
-        parent=_scatter(jnp.where(ok, c.id, c.parent), target, c.id),
-        t_birth=_scatter(jnp.where(ok, t, c.t_birth), target, jnp.broadcast_to(t, (N,))))
-    slot = jnp.where(ok, ev.n_div + rank, E)
-    ev = _record(ev, slot, div_t=jnp.broadcast_to(t, (N,)), div_mother=c.id, div_d1=id_a, div_d2=id_b)
-    return cells, dataclasses.replace(ev, n_div=ev.n_div + n_new), n_new, status, target, ok
+        r=both(c.r, r_plus, r_minus), n=both(c.n, n_a, n_b), l=both(c.l, l_d, l_d),
+        alpha=both(c.alpha, alpha_a, alpha_b), alive=_scatter(alive, tgt, jnp.ones((K,), bool)),
+        id=both(c.id, id_a, id_b), parent=both(c.parent, mother_id, mother_id),
+        t_birth=both(c.t_birth, tk, tk))
+    slot = jnp.where(ok_k, ev.n_div + k, E)
+    ev = _record(ev, slot, div_t=tk, div_mother=mother_id, div_d1=id_a, div_d2=id_b)
+    ok = _scatter(jnp.zeros((N,), bool), m, jnp.ones((K,), bool))
+    target = _scatter(jnp.full((N,), N, jnp.int32), m, tgt)
+    return (cells, dataclasses.replace(ev, n_div=ev.n_div + n_new), n_new, status, target, ok,
+            n_deferred.astype(jnp.int32))
 
 
 def torque_noise_forces(key, t, dt, cells: CellState, amplitude):
@@ -290,19 +318,20 @@ def colony_step(carry: SimCarry, ps, params, dt, key, opts: StepOptions):
     grown = c.replace(r=r, n=n, l=l, alive=alive)
 
     def divide(ev, ps):
-        cells, ev, n_new, bits, target, ok = _divide(grown, carry.next_id, t, ev, params, key, opts)
-        return cells, ev, ps.divided(ok, target, (r, n, l), cells), n_new, bits
+        cells, ev, n_new, bits, target, ok, waiting = _divide(grown, carry.next_id, t, ev, params, key, opts)
+        return cells, ev, ps.divided(ok, target, (r, n, l), cells), n_new, bits, waiting
 
     def no_division(ev, ps):  # what `divide` gives when no cell divides, without its cost
-        return grown, ev, ps, jnp.int32(0), jnp.int32(0)
+        return grown, ev, ps, jnp.int32(0), jnp.int32(0), jnp.int32(0)
 
     # most steps divide no cell: skip the slot search, the id-keyed draws and the pair update
     any_dividing = any_member(jnp.any(alive & (l >= params.l_div)), opts.batch_axis)
-    cells, ev, ps, n_new, div_status = jax.lax.cond(any_dividing, divide, no_division, ev, ps)
+    cells, ev, ps, n_new, div_status, waiting = jax.lax.cond(any_dividing, divide, no_division, ev, ps)
     return SimCarry(cells=cells, t=t, t0=carry.t0, steps=steps, next_id=carry.next_id + 2 * n_new, n_removed=n_removed,
                     n_divisions=carry.n_divisions + n_new, status=status | div_status,
                     max_move=jnp.maximum(carry.max_move, jnp.max(jnp.where(alive, adv.move, 0.0))), events=ev, h=adv.h,
-                    n_substeps=carry.n_substeps + adv.n_attempts, n_limited=n_limited), ps
+                    n_substeps=carry.n_substeps + adv.n_attempts, n_limited=n_limited,
+                    n_deferred=carry.n_deferred + waiting), ps
 
 
 def chunk_status(carry: SimCarry, ps, R) -> SimCarry:

@@ -52,10 +52,10 @@ from ..physics.geometry import closest_separation_cols
 from ..physics.vec import dot
 from .loops import any_member
 from .neighbors import box_positions
-from .ranks import exclusive_ranks
+from .ranks import exclusive_ranks, kept_indices
 
 __all__ = ["ContactList", "centre_line_move", "empty_contacts", "segment_distances", "prune", "needs_prune",
-           "drop_dead", "add_division_pairs", "PairSource", "DensePairs", "ContactListSource", "PrunedPairs", "ListedPairs"]
+           "drop_dead", "add_division_pairs", "division_pairs_batch", "PairSource", "DensePairs", "ContactListSource", "PrunedPairs", "ListedPairs"]
 
 
 def centre_line_move(dr, dn, l):
@@ -149,6 +149,15 @@ def drop_dead(cl: ContactList, alive) -> ContactList:
     return dataclasses.replace(cl, pairs=jnp.where(ok[None], cl.pairs, N))
 
 
+def division_pairs_batch(capacity: int, size: int) -> int:
+    """The most new entries `add_division_pairs` writes in one step: max(256, capacity/4), at
+    most the list's size.  A division adds one entry per listed pair of each daughter and
+    one for the sisters (~10 at the default skin), and ~1 cell in 1,500 divides per step of
+    2 s, so the batch is far above what a step needs; beyond it the list goes stale (a
+    prune), nothing is lost."""
+    return min(size, max(256, capacity // 4))
+
+
 def add_division_pairs(cl: ContactList, divided, target, before, after) -> ContactList:
     """Pairs and references of the new daughters (module docstring).
 
@@ -159,8 +168,11 @@ def add_division_pairs(cl: ContactList, divided, target, before, after) -> Conta
         `CellState` after division.
 
     For a listed (i, j): (t_i, j) if i divided, (i, t_j) if j divided, (t_i, t_j)
-    if both; and (m, t_m) for every division.  Entries that do not fit are not
-    written and the list is marked stale (a prune at the next step finds them).
+    if both; and (m, t_m) for every division.  The new entries are found by
+    `ranks.kept_indices` (gathers), at most `division_pairs_batch` of them per step,
+    and written after the last entry in use; entries that do not fit (in that batch or
+    in the list) are not written and the list is marked stale (a prune at the next
+    step finds them).
     """
     N = divided.shape[0]
     P = cl.size
@@ -176,10 +188,14 @@ def add_division_pairs(cl: ContactList, divided, target, before, after) -> Conta
     flags = jnp.concatenate([k[0] for k in kinds])
     a = jnp.concatenate([k[1] for k in kinds]).astype(jnp.int32)
     b = jnp.concatenate([k[2] for k in kinds]).astype(jnp.int32)
-    rank, n_new = exclusive_ranks(flags)
-    slot = jnp.where(flags, cl.count + rank, P)
-    pairs = cl.pairs.at[0, slot].set(a, mode="drop").at[1, slot].set(b, mode="drop")
+    B = division_pairs_batch(N, P)
+    new, n_new = kept_indices(flags, B)   # (B,) positions of the new entries in order
+    g = jnp.minimum(new, flags.shape[0] - 1)
+    k = jnp.arange(B, dtype=jnp.int32)
+    slot = jnp.where(k < n_new, cl.count + k, P)
+    pairs = cl.pairs.at[0, slot].set(a[g], mode="drop").at[1, slot].set(b[g], mode="drop")
     total = cl.count + n_new
+    missed = n_new > B
 
     # references: each daughter's birth state, with its mother's bound plus its turn
     r_m, n_m, l_m = before
@@ -194,7 +210,7 @@ def add_division_pairs(cl: ContactList, divided, target, before, after) -> Conta
     turn = 0.5 * after.l * jnp.sqrt(jnp.sum(dn * dn, -1))
     live = born[:, None]
     return dataclasses.replace(
-        cl, pairs=pairs, count=jnp.minimum(total, P), stale=cl.stale | (total > P),
+        cl, pairs=pairs, count=jnp.minimum(cl.count + jnp.minimum(n_new, B), P), stale=cl.stale | (total > P) | missed,
         r_ref=jnp.where(live, after.r, cl.r_ref), n_ref=jnp.where(live, after.n, cl.n_ref),
         l_ref=jnp.where(born, after.l, cl.l_ref), b0=jnp.where(born, at_daughters(b_m) + turn, cl.b0))
 

@@ -551,6 +551,8 @@ def _result(out, carry, cells, run, wall0) -> RunResult:
         summary["substeps"] = int(carry.n_substeps)
     if run.opts.max_step > 0:
         summary["limited_cell_steps"] = int(carry.n_limited)
+    if int(carry.n_deferred):  # divisions that waited a step (`colony.division_batch`)
+        summary["deferred_division_steps"] = int(carry.n_deferred)
     summary["wall_time_s"] = wall = time.perf_counter() - wall0
     return RunResult(path=str(out) if out else None, t=float(carry.t), cells=cells, summary=summary,
                      wall_time=wall)
