@@ -150,12 +150,13 @@ def drop_dead(cl: ContactList, alive) -> ContactList:
 
 
 def division_pairs_batch(capacity: int, size: int) -> int:
-    """The most new entries `add_division_pairs` writes in one step: max(256, capacity/4), at
-    most the list's size.  A division adds one entry per listed pair of each daughter and
-    one for the sisters (~10 at the default skin), and ~1 cell in 1,500 divides per step of
-    2 s, so the batch is far above what a step needs; beyond it the list goes stale (a
-    prune), nothing is lost."""
-    return min(size, max(256, capacity // 4))
+    """The batch of `add_division_pairs` (listed pairs with a dividing end, mothers, new
+    entries per step): max(256, capacity/16), at most the list's size.  A division adds one
+    entry per listed pair of each daughter and one for the sisters (~10 at the default
+    skin), and ~1 cell in 1,500 divides per step of 2 s (ln2·dt/τ_d, τ_d = 35 min), so the
+    batch is ~10× what a step needs at every size; beyond it the list goes stale (a prune
+    at the next step), nothing is lost."""
+    return min(size, max(256, capacity // 16))
 
 
 def add_division_pairs(cl: ContactList, divided, target, before, after) -> ContactList:
@@ -168,34 +169,42 @@ def add_division_pairs(cl: ContactList, divided, target, before, after) -> Conta
         `CellState` after division.
 
     For a listed (i, j): (t_i, j) if i divided, (i, t_j) if j divided, (t_i, t_j)
-    if both; and (m, t_m) for every division.  The new entries are found by
-    `ranks.kept_indices` (gathers), at most `division_pairs_batch` of them per step,
-    and written after the last entry in use; entries that do not fit (in that batch or
-    in the list) are not written and the list is marked stale (a prune at the next
-    step finds them).
+    if both; and (m, t_m) for every division — all the first kind in list order, then
+    the second, the third, and the divisions in slot order — written after the last
+    entry in use.  The listed pairs with a dividing end are compacted first
+    (`ranks.kept_indices`, gathers), then the new entries among them, so the work goes
+    with ``divided``, not with the list.  Each batch holds `division_pairs_batch`; when
+    the pairs with a dividing end, the mothers or the new entries do not fit in it (or in
+    the list), what does not fit is not written and the list is marked stale (a prune at
+    the next step finds them).
     """
     N = divided.shape[0]
     P = cl.size
+    B = division_pairs_batch(N, P)
     i, j = cl.pairs[0], cl.pairs[1]
     ok = (i < N) & (j < N)
     ic, jc = jnp.minimum(i, N - 1), jnp.minimum(j, N - 1)
-    di = ok & divided[ic]
-    dj = ok & divided[jc]
+    di, dj = ok & divided[ic], ok & divided[jc]
+    # the listed pairs with a dividing end, compacted in list order (B of them at most) ...
+    touched, n_touched = kept_indices(di | dj, B)
+    t = jnp.minimum(touched, P - 1)
+    has = jnp.arange(B) < n_touched
+    ic, jc, di, dj = ic[t], jc[t], di[t] & has, dj[t] & has
     ti, tj = target[ic], target[jc]
-    # three kinds of new entries per listed pair, then one per division
-    kinds = [(di, ti, jc), (dj, ic, tj), (di & dj, ti, tj),
-             (divided, jnp.arange(N, dtype=jnp.int32), target)]
+    mothers, _ = kept_indices(divided, B)
+    m = jnp.minimum(mothers, N - 1)
+    # ... then three kinds of new entries per such pair and one per division, in this order
+    kinds = [(di, ti, jc), (dj, ic, tj), (di & dj, ti, tj), (mothers < N, m, target[m])]
     flags = jnp.concatenate([k[0] for k in kinds])
     a = jnp.concatenate([k[1] for k in kinds]).astype(jnp.int32)
     b = jnp.concatenate([k[2] for k in kinds]).astype(jnp.int32)
-    B = division_pairs_batch(N, P)
     new, n_new = kept_indices(flags, B)   # (B,) positions of the new entries in order
     g = jnp.minimum(new, flags.shape[0] - 1)
     k = jnp.arange(B, dtype=jnp.int32)
     slot = jnp.where(k < n_new, cl.count + k, P)
     pairs = cl.pairs.at[0, slot].set(a[g], mode="drop").at[1, slot].set(b[g], mode="drop")
     total = cl.count + n_new
-    missed = n_new > B
+    missed = (n_touched > B) | (jnp.sum(divided) > B) | (n_new > B)
 
     # references: each daughter's birth state, with its mother's bound plus its turn
     r_m, n_m, l_m = before

@@ -60,18 +60,18 @@ def _reference_division(c, next_id, t, K):
 
 
 def test_more_due_than_the_batch_divide_over_two_steps_and_none_is_lost():
-    """200 due cells among 600 in 1,024 slots (K = 128): 128 divide in the first call, the
-    72 others wait (counted) and divide in the second; each call equals the numpy rule."""
+    """200 due cells among 600 in 1,024 slots (K = 64): 64 divide per call, the others wait
+    (counted) and divide in the next calls, 64 + 64 + 64 + 8; each call equals the numpy rule."""
     rng = np.random.default_rng(3)
     N = 1024
     K = division_batch(N)
-    assert K == 128
+    assert K == 64
     c = _cells(600, N, 3, rng)  # slots 0, 3, …, 597 are due: 200 cells
     key = jax.random.PRNGKey(7)
     ev = empty_events(512, jnp.float64)
     next_id, t = 600, 100.0
     total_new = 0
-    for call, (expect_new, expect_waiting) in enumerate([(128, 72), (72, 0)]):
+    for expect_new, expect_waiting in [(64, 136), (64, 72), (64, 8), (8, 0)]:
         ref, mothers, targets = _reference_division(c, next_id, t, K)
         cells, ev, n_new, status, target, ok, waiting = colony._divide(
             c, jnp.int32(next_id), jnp.float64(t), ev, P64, key, StepOptions())
@@ -135,7 +135,8 @@ def _reference_pairs(pairs, count, divided, target, N):
 def test_division_pairs_follow_the_rule_and_a_missed_batch_makes_the_list_stale():
     """A random list of 300 pairs over 200 slots, 30 mothers: the new entries equal the
     numpy rule entry for entry (B = 256 holds them); with 150 mothers they do not fit in B
-    and the list is marked stale, so the next step prunes (nothing is lost)."""
+    and the list is marked stale, so the next step prunes (nothing is lost).  (The pairs
+    are random, so a pair may be listed twice: the rule holds entry by entry all the same.)"""
     rng = np.random.default_rng(11)
     N, P = 256, 2048
     assert division_pairs_batch(N, P) == 256
@@ -156,9 +157,13 @@ def test_division_pairs_follow_the_rule_and_a_missed_batch_makes_the_list_stale(
         target[mothers] = 200 + np.arange(n_mothers) % (N - 200)  # daughter b's slot (any free one)
         out = add_division_pairs(cl, jnp.asarray(divided), jnp.asarray(target), (c.r, c.n, c.l), c)
         ref, n_new = _reference_pairs(listed, count, divided, target, N)
-        assert bool(out.stale) == stale == (n_new > 256)
+        assert bool(out.stale) == stale
+        assert stale == (n_new > 256)
         if not stale:
             np.testing.assert_array_equal(np.asarray(out.pairs), ref)
             assert int(out.count) == count + n_new
-        else:  # the first B entries are written, and the list is stale
-            np.testing.assert_array_equal(np.asarray(out.pairs)[:, :count + 256], ref[:, :count + 256])
+        else:  # the list in use is untouched, and what was written is among the rule's entries
+            got = np.asarray(out.pairs)
+            np.testing.assert_array_equal(got[:, :count], listed[:, :count])
+            written = {tuple(e) for e in got[:, count:].T if e[0] < N}
+            assert written and written <= {tuple(e) for e in ref[:, count:count + n_new].T}
