@@ -52,7 +52,7 @@ from ..physics.geometry import closest_separation_cols
 from ..physics.vec import dot
 from .loops import any_member
 from .neighbors import box_positions
-from .ranks import exclusive_ranks, kept_indices
+from .ranks import kept_indices
 
 __all__ = ["ContactList", "centre_line_move", "empty_contacts", "segment_distances", "prune", "needs_prune",
            "drop_dead", "add_division_pairs", "division_pairs_batch", "PairSource", "DensePairs", "ContactListSource", "PrunedPairs", "ListedPairs"]
@@ -117,18 +117,56 @@ def segment_distances(r, n, l, alive, pairs):
     return jnp.where(valid, jnp.sqrt(dot(d, d)), jnp.inf)
 
 
+#: Candidates per block of a prune's distance test (`prune`): blocks past the last listed
+#: jax-md pair are skipped.
+PRUNE_BLOCK = 16384
+
+
+def _blocks(L: int, block: int) -> int:
+    """How many blocks of at most ``block`` split L entries evenly (a multiple of 8 each), or
+    0 if none does."""
+    for nb in range(-(-L // block), L // 8 + 1):
+        if L % nb == 0 and (L // nb) % 8 == 0:
+            return nb
+    return 0
+
+
+def _candidate_distances(r, n, l, alive, candidates, block: int = PRUNE_BLOCK):
+    """`segment_distances` of the candidates (2, L), +inf in blocks without a real pair.
+
+    jax-md's buffer holds its pairs first and padding (index N) after, ~5× more entries
+    than pairs (the buffer is sized for the densest colony of that capacity).  The
+    candidates are tested in blocks of about ``block``, and a block without a real pair
+    is skipped (``lax.cond``): its entries are padding, +inf either way.  Each distance is
+    its own elementwise computation, so a block's values are those of the whole buffer at
+    once."""
+    N, L = r.shape[0], candidates.shape[1]
+    nb = _blocks(L, block) if L > block else 0
+    if nb <= 1:
+        return segment_distances(r, n, l, alive, candidates)
+    cand = candidates.reshape(2, nb, L // nb)  # row-major: each block's two rows, no copy
+    inf = jnp.full((L // nb,), jnp.inf, r.dtype)
+
+    def one(ij):
+        return jax.lax.cond(jnp.any(ij[0] < N), lambda q: segment_distances(r, n, l, alive, jnp.stack(q)),
+                            lambda q: inf, ij)
+
+    return jax.lax.map(one, (cand[0], cand[1])).reshape(-1)
+
+
 def prune(candidates, r, n, l, alive, R, skin, size: int, n_prunes):
     """Contact list of the candidate pairs (jax-md idx, (2, M)) with d_ij < 2R + skin.
 
     Returns a fresh `ContactList` of ``size`` entries, referenced to the current state; ``overflow``
-    when more pairs qualify than fit (those beyond ``size`` are not listed).
+    when more pairs qualify than fit (those beyond ``size`` are not listed).  The kept
+    candidates are gathered in order (`ranks.kept_indices`), not scattered: the list is
+    the same, entry for entry.
     """
-    N = r.shape[0]
-    keep = segment_distances(r, n, l, alive, candidates) < 2.0 * R + skin
-    rank, count = exclusive_ranks(keep)
-    slot = jnp.where(keep, rank, size)
-    pairs = jnp.full((2, size), N, jnp.int32)
-    pairs = pairs.at[:, slot].set(candidates.astype(jnp.int32), mode="drop")
+    N, L = r.shape[0], candidates.shape[1]
+    keep = _candidate_distances(r, n, l, alive, candidates) < 2.0 * R + skin
+    where, count = kept_indices(keep, size)  # the candidate of each entry, L past the last
+    found = where < L
+    pairs = jnp.where(found[None], candidates[:, jnp.minimum(where, L - 1)], N).astype(jnp.int32)
     return ContactList(pairs=pairs, count=jnp.minimum(count, size), r_ref=r, n_ref=n, l_ref=l,
                        b0=jnp.zeros_like(l), stale=jnp.asarray(False), overflow=count > size,
                        n_prunes=n_prunes + 1)

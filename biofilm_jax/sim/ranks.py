@@ -1,19 +1,17 @@
-"""Compaction of a mask: the slot of each kept entry, or the entry of each slot.
+"""Compaction of a mask: the entry of each slot of a shorter buffer.
 
 A compaction writes the kept entries of a bool mask, in order, into a shorter buffer.
 ``jnp.cumsum`` gives each entry's slot (the stepper still uses it over the N slots, for
-removals and divisions, where it is cheap), but XLA:CPU lowers it as a
-reduce-window tree over all L entries, 6–16 ns per entry (2.3–6 ms for the 368,640
-candidates of a 1,280-slot rebuild, by machine load).  Both functions here pack the mask
-into 32-bit words and use their population counts, in exact integer arithmetic:
-
-* `exclusive_ranks` — each entry's slot, the same integers as ``cumsum(keep) − keep``,
-  3.4× faster (1.74 against 5.97 ms for 368,640 entries, timed alternately, the machine
-  loaded); for a scatter (the contact list of a prune and the pairs of new daughters,
-  `contacts`);
-* `kept_indices` — each slot's entry, what ``jnp.nonzero(keep, size=…)`` gives, by
-  gathers with O(size + L/32) memory (the pairs of a jax-md list rebuild, `neighbors`,
-  where L is 9 × 32 candidates per slot).
+removals, where it is cheap), but XLA:CPU lowers it as a reduce-window tree over all L
+entries, 6–16 ns per entry (2.3–6 ms for the 368,640 candidates of a 1,280-slot rebuild,
+by machine load), and a scatter of every entry to its slot costs as much again.
+`kept_indices` packs the mask into 32-bit words and uses their population counts, in
+exact integer arithmetic, to give each slot's entry — what ``jnp.nonzero(keep, size=…)``
+gives — by gathers with O(size + L/32) memory: the pairs of a jax-md list rebuild
+(`neighbors`, where L is 9 × 32 candidates per slot), the contact list of a prune, the
+mothers and free slots of a division (`colony`) and the daughters' list entries
+(`contacts`).  (An ``exclusive_ranks`` for a scatter, each entry's slot, was used by the
+prune and the division pairs until both gathered: 40 % off a re-prune at 20,000 cells.)
 """
 
 from __future__ import annotations
@@ -21,7 +19,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-__all__ = ["exclusive_ranks", "kept_indices"]
+__all__ = ["kept_indices"]
 
 
 def _words(keep):
@@ -52,7 +50,7 @@ def kept_indices(keep, size: int):
     fuses into the packing when it is computed elementwise, and the (size, 32) comparison
     of each output's block is fused into its count (a 1,280-slot rebuild, 32 outputs per
     slot: 2.0 KB of temporaries per slot by `memory_analysis`, less than that comparison
-    alone would take, against 6.8 KB for a scatter from `exclusive_ranks`).
+    alone would take, against 6.8 KB for a scatter of ranks from a prefix count).
     """
     L = keep.shape[0]
     words, per_word, before = _words(keep)
@@ -70,17 +68,3 @@ def kept_indices(keep, size: int):
         up = bit + step
         bit = jnp.where(_below(word, up.astype(jnp.uint32)) <= r, up, bit)
     return jnp.where(found, 32 * w + bit, L), inclusive[-1]
-
-
-def exclusive_ranks(keep):
-    """(rank, count) of a bool vector ``keep`` (L,): rank[k] = number of kept entries
-    before k (int32, (L,); = cumsum(keep) − keep exactly), count = kept entries in all.
-
-    The mask is packed into words of 32 bits; each word's population count, a prefix sum
-    over the L/32 words and, within a word, the count of the set bits below give the
-    rank.  Integer arithmetic throughout, so the result is exact (L < 2³¹).
-    """
-    L = keep.shape[0]
-    words, per_word, before = _words(keep)
-    below = _below(words[:, None], jnp.arange(32, dtype=jnp.uint32))
-    return (before[:, None] + below).reshape(-1)[:L], before[-1] + per_word[-1]

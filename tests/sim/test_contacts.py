@@ -314,3 +314,41 @@ def test_a_list_too_small_is_grown_and_nothing_is_lost():
     np.testing.assert_array_equal(np.asarray(a.cells.id), np.asarray(b.cells.id))
     np.testing.assert_allclose(np.asarray(a.cells.r)[n], np.asarray(b.cells.r)[n], atol=1e-9)
     np.testing.assert_allclose(np.asarray(a.cells.n)[n], np.asarray(b.cells.n)[n], atol=1e-9)
+
+
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_prune_in_blocks_is_the_prune_of_every_candidate(dtype):
+    """A prune tests its candidates in blocks and skips blocks without a real pair
+    (`contacts._candidate_distances`); its list is then gathered (`ranks.kept_indices`).
+    Reference: the distance of every candidate at once (`segment_distances`) and, in numpy,
+    the candidates below 2R + skin in buffer order.  The buffer here (block 64, L = 1,024)
+    has blocks of real pairs, blocks of padding only, and one block whose only real pairs
+    come after padding (not jax-md's layout, which holds its pairs first: skipped by a
+    test of the block's first entry, kept by the test of all of them)."""
+    from biofilm_jax.sim.contacts import _candidate_distances, prune, segment_distances
+
+    c, p = cluster(dtype, m=40, seed=5)
+    N = c.capacity
+    pairs = np.asarray(all_pairs(N))[:, :600]          # i < j over the 42 slots (the last two empty)
+    L = 1024
+    cand = np.full((2, L), N, np.int32)
+    cand[:, :300] = pairs[:, :300]                      # blocks 0-4 (the fifth partly)
+    cand[:, 700:704] = N                                # block 10: padding ...
+    cand[:, 760:768] = pairs[:, 300:308]                # ... then real pairs at its end
+    cand = jnp.asarray(cand)
+    # both compiled, as in a chunk (run op by op, without XLA's fused multiply-adds, the
+    # distances differ in the last bit)
+    d = jax.jit(lambda c, q: _candidate_distances(c.r, c.n, c.l, c.alive, q, block=64))(c, cand)
+    ref = jax.jit(lambda c, q: segment_distances(c.r, c.n, c.l, c.alive, q))(c, cand)
+    np.testing.assert_array_equal(np.asarray(d), np.asarray(ref))  # bit for bit, +inf on padding
+    assert np.isfinite(np.asarray(d)[760:768]).any()
+    R, skin = float(p.R), 1.0
+    cl = prune(cand, c.r, c.n, c.l, c.alive, R, skin, 256, jnp.int32(0))
+    keep = np.asarray(ref) < 2 * R + skin
+    want = np.asarray(cand)[:, keep]
+    assert int(cl.count) == want.shape[1] > 0 and not bool(cl.overflow)
+    np.testing.assert_array_equal(np.asarray(cl.pairs)[:, :want.shape[1]], want)
+    assert np.all(np.asarray(cl.pairs)[:, want.shape[1]:] == N)
+    small = prune(cand, c.r, c.n, c.l, c.alive, R, skin, 8, jnp.int32(0))  # too small: overflow, first 8 kept
+    assert bool(small.overflow) and int(small.count) == 8
+    np.testing.assert_array_equal(np.asarray(small.pairs), want[:, :8])

@@ -236,23 +236,19 @@ def test_jax_md_imported_alone_still_imports_whole():
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
 
 
-def test_ranks_and_kept_indices_are_numpys():
-    """`ranks.exclusive_ranks` and `ranks.kept_indices` (population counts of 32-bit words,
-    binary searches) against numpy's cumsum and nonzero, for lengths that are and are not
+def test_kept_indices_is_numpys_nonzero():
+    """`ranks.kept_indices` (population counts of 32-bit words, binary searches) against
+    numpy's nonzero, for lengths that are and are not
     multiples of 32, empty and full masks, and buffers shorter and longer than the count."""
     import jax
 
-    from biofilm_jax.sim.ranks import exclusive_ranks, kept_indices
+    from biofilm_jax.sim.ranks import kept_indices
 
     kept = jax.jit(kept_indices, static_argnums=1)
     rng = np.random.default_rng(3)
     for L, p, size in [(1, 1.0, 1), (31, 0.5, 40), (32, 1.0, 32), (33, 0.0, 5), (1000, 0.03, 20),
                        (368_640, 0.03, 40_960), (368_640, 0.2, 40_960), (4097, 0.9, 100)]:
         keep = rng.random(L) < p
-        rank, count = exclusive_ranks(jnp.asarray(keep))
-        assert rank.dtype == jnp.int32 and rank.shape == (L,)
-        np.testing.assert_array_equal(np.asarray(rank), np.cumsum(keep) - keep)
-        assert int(count) == int(keep.sum())
         idx, count = kept(jnp.asarray(keep), size)
         want = np.nonzero(keep)[0][:size]
         np.testing.assert_array_equal(np.asarray(idx), np.concatenate([want, np.full(size - len(want), L)]))
