@@ -19,7 +19,11 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-__all__ = ["kept_indices"]
+__all__ = ["kept_indices", "OUTPUT_BLOCK"]
+
+#: Outputs per block of `kept_indices` (for a ``size`` that is a multiple of it): blocks
+#: past the count are filled, not searched.
+OUTPUT_BLOCK = 8192
 
 
 def _words(keep):
@@ -51,20 +55,37 @@ def kept_indices(keep, size: int):
     of each output's block is fused into its count (a 1,280-slot rebuild, 32 outputs per
     slot: 2.0 KB of temporaries per slot by `memory_analysis`, less than that comparison
     alone would take, against 6.8 KB for a scatter of ranks from a prefix count).
+
+    A ``size`` above `OUTPUT_BLOCK` and a multiple of it is computed in blocks of outputs,
+    and a block that starts past the count is filled with L without its searches
+    (``lax.cond``): the buffers this serves hold several times their count.  The integers
+    are the same either way.
     """
     L = keep.shape[0]
     words, per_word, before = _words(keep)
     W = words.shape[0]
     inclusive = before + per_word
     blocks = jnp.pad(inclusive, (0, (-W) % 32), mode="edge").reshape(-1, 32)  # each block's inclusive counts
-    k = jnp.arange(size, dtype=jnp.int32)
-    blk = jnp.searchsorted(blocks[:, -1], k, side="right").astype(jnp.int32)  # first block with more than k
-    found = blk < blocks.shape[0]
-    blk = jnp.minimum(blk, blocks.shape[0] - 1)
-    w = jnp.minimum(32 * blk + jnp.sum(blocks[blk] <= k[:, None], axis=1, dtype=jnp.int32), W - 1)
-    r, word = k - before[w], words[w]
-    bit = jnp.zeros_like(k)
-    for step in (16, 8, 4, 2, 1):  # the largest b with at most r set bits below it: the (r+1)-th set bit
-        up = bit + step
-        bit = jnp.where(_below(word, up.astype(jnp.uint32)) <= r, up, bit)
-    return jnp.where(found, 32 * w + bit, L), inclusive[-1]
+    count = inclusive[-1]
+
+    def outputs(k):
+        blk = jnp.searchsorted(blocks[:, -1], k, side="right").astype(jnp.int32)  # first block with more than k
+        found = blk < blocks.shape[0]
+        blk = jnp.minimum(blk, blocks.shape[0] - 1)
+        w = jnp.minimum(32 * blk + jnp.sum(blocks[blk] <= k[:, None], axis=1, dtype=jnp.int32), W - 1)
+        r, word = k - before[w], words[w]
+        bit = jnp.zeros_like(k)
+        for step in (16, 8, 4, 2, 1):  # the largest b with at most r set bits below it: the (r+1)-th set bit
+            up = bit + step
+            bit = jnp.where(_below(word, up.astype(jnp.uint32)) <= r, up, bit)
+        return jnp.where(found, 32 * w + bit, L)
+
+    nb = size // OUTPUT_BLOCK if size > OUTPUT_BLOCK and size % OUTPUT_BLOCK == 0 else 1
+    if nb == 1:
+        return outputs(jnp.arange(size, dtype=jnp.int32)), count
+    # buffers are sized for the densest case: outputs past the count are L, found without a search
+    fill = jnp.full((OUTPUT_BLOCK,), L, jnp.int32)
+    starts = jnp.arange(nb, dtype=jnp.int32) * OUTPUT_BLOCK
+    out = jax.lax.map(lambda k0: jax.lax.cond(
+        k0 < count, lambda k0: outputs(k0 + jnp.arange(OUTPUT_BLOCK, dtype=jnp.int32)), lambda k0: fill, k0), starts)
+    return out.reshape(-1), count

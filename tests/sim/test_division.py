@@ -24,10 +24,10 @@ P64 = default_params("quasi3d", dtype=jnp.float64)
 
 
 def _cells(n_cells, capacity, long_every, rng):
-    """n_cells lying cells on a line 10 μm apart (no two touch), every ``long_every``-th
-    at ℓ_div + 0.1 μm (due to divide), the others at ℓ0."""
+    """n_cells lying cells at their rest height R − δ0 (S13) on a line 10 μm apart (no two
+    touch), every ``long_every``-th at ℓ_div + 0.1 μm (due to divide), the others at ℓ0."""
     R, l0, l_div = float(P64.R), float(P64.l0), float(P64.l_div)
-    r = np.stack([10.0 * np.arange(n_cells), np.zeros(n_cells), np.full(n_cells, R)], -1)
+    r = np.stack([10.0 * np.arange(n_cells), np.zeros(n_cells), np.full(n_cells, R - float(P64.delta0))], -1)
     phi = rng.uniform(0, np.pi, n_cells)
     n = np.stack([np.cos(phi), np.sin(phi), np.zeros(n_cells)], -1)
     l = np.where(np.arange(n_cells) % long_every == 0, l_div + 0.1, l0)
@@ -167,3 +167,19 @@ def test_division_pairs_follow_the_rule_and_a_missed_batch_makes_the_list_stale(
             np.testing.assert_array_equal(got[:, :count], listed[:, :count])
             written = {tuple(e) for e in got[:, count:].T if e[0] < N}
             assert written and written <= {tuple(e) for e in ref[:, count:count + n_new].T}
+
+
+def test_a_step_counts_the_divisions_that_wait():
+    """Through `colony.colony_step` (all pairs, `simulate_dense`): 100 due cells in 256
+    slots (K = 64) give 64 divisions and 36 waits in the first step, the other 36 divisions
+    in the second; the carry counts them (``n_divisions``, ``n_deferred``)."""
+    from biofilm_jax.sim.colony import new_carry, simulate_dense
+
+    c = _cells(100, 256, 1, np.random.default_rng(2))
+    carry = new_carry(c, h=2.0, next_id=100)
+    opts, key = StepOptions(), jax.random.PRNGKey(0)
+    one = simulate_dense(carry, P64, jnp.float64(2.0), key, 1, opts)
+    assert (int(one.n_divisions), int(one.n_deferred), int(one.status)) == (64, 36, 0)
+    two = simulate_dense(carry, P64, jnp.float64(2.0), key, 2, opts)
+    assert (int(two.n_divisions), int(two.n_deferred), int(two.status)) == (100, 36, 0)
+    assert int(two.cells.alive.sum()) == 200

@@ -238,12 +238,15 @@ def test_jax_md_imported_alone_still_imports_whole():
 
 def test_kept_indices_is_numpys_nonzero():
     """`ranks.kept_indices` (population counts of 32-bit words, binary searches) against
-    numpy's nonzero, for lengths that are and are not
+    numpy's nonzero (sizes of 40,960 = 5 blocks of `OUTPUT_BLOCK`: with ~11,000 kept, the
+    count ends inside the second block and the last three are filled unsearched; with
+    ~74,000, every block is searched), for lengths that are and are not
     multiples of 32, empty and full masks, and buffers shorter and longer than the count."""
     import jax
 
-    from biofilm_jax.sim.ranks import kept_indices
+    from biofilm_jax.sim.ranks import OUTPUT_BLOCK, kept_indices
 
+    assert 40_960 // OUTPUT_BLOCK == 5 and 40_960 % OUTPUT_BLOCK == 0  # the blocked cases below
     kept = jax.jit(kept_indices, static_argnums=1)
     rng = np.random.default_rng(3)
     for L, p, size in [(1, 1.0, 1), (31, 0.5, 40), (32, 1.0, 32), (33, 0.0, 5), (1000, 0.03, 20),
