@@ -52,6 +52,7 @@ from .schemes import Scheme, SemiImplicit, limit_step, scheme_named
 from .state import CellState
 
 __all__ = ["Events", "StepOptions", "SimCarry", "new_carry", "colony_step", "run_chunk", "simulate_dense", "empty_events", "detached", "chunk_status", "MAX_MOVE",
+           "division_batch", "divide_due",
            "torque_noise_forces"]
 
 #: Largest displacement (in units of R) any point of a cell may make in one step: an
@@ -201,13 +202,13 @@ def division_batch(capacity: int) -> int:
     the capacity.  The division branch works on this many compacted mothers, not on every
     slot.  A colony of N cells has about N·ln2·dt/τ_d due per step (τ_d the doubling time:
     0.7 at 1,000 cells and dt = 2 s, 130 at 10⁵ cells and dt = 4 s), 25–50× below the batch
-    at every size.  A cell due beyond it waits a step (`_divide`); the waits are counted
+    at every size.  A cell due beyond it waits a step (`divide_due`); the waits are counted
     (``SimCarry.n_deferred``, a run's summary), and no run of the repository's configs has
     had one."""
     return min(capacity, max(64, capacity // 64))
 
 
-def _divide(before: CellState, next_id, t, ev: Events, params, key, opts: StepOptions):
+def divide_due(before: CellState, next_id, t, ev: Events, params, key, opts: StepOptions):
     """Division of every live cell with ℓ ≥ ℓ_div (S1–S5; module docstring) into free slots.
 
     ``before`` holds the moved, grown cells (alive after removal).  Daughter ``a`` keeps
@@ -321,7 +322,7 @@ def colony_step(carry: SimCarry, ps, params, dt, key, opts: StepOptions):
     grown = c.replace(r=r, n=n, l=l, alive=alive)
 
     def divide(ev, ps):
-        cells, ev, n_new, bits, target, ok, waiting = _divide(grown, carry.next_id, t, ev, params, key, opts)
+        cells, ev, n_new, bits, target, ok, waiting = divide_due(grown, carry.next_id, t, ev, params, key, opts)
         return cells, ev, ps.divided(ok, target, (r, n, l), cells), n_new, bits, waiting
 
     def no_division(ev, ps):  # what `divide` gives when no cell divides, without its cost

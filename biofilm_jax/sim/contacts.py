@@ -55,7 +55,7 @@ from .neighbors import box_positions
 from .ranks import kept_indices
 
 __all__ = ["ContactList", "centre_line_move", "empty_contacts", "segment_distances", "prune", "needs_prune",
-           "drop_dead", "add_division_pairs", "division_pairs_batch", "PairSource", "DensePairs", "ContactListSource", "PrunedPairs", "ListedPairs"]
+           "drop_dead", "add_division_pairs", "division_pairs_batch", "candidate_distances", "PRUNE_BLOCK", "PairSource", "DensePairs", "ContactListSource", "PrunedPairs", "ListedPairs"]
 
 
 def centre_line_move(dr, dn, l):
@@ -131,7 +131,7 @@ def _blocks(L: int, block: int) -> int:
     return 0
 
 
-def _candidate_distances(r, n, l, alive, candidates, block: int = PRUNE_BLOCK):
+def candidate_distances(r, n, l, alive, candidates, block: int = PRUNE_BLOCK):
     """`segment_distances` of the candidates (2, L), +inf in blocks without a real pair.
 
     jax-md's buffer holds its pairs first and padding (index N) after, ~5× more entries
@@ -163,7 +163,7 @@ def prune(candidates, r, n, l, alive, R, skin, size: int, n_prunes):
     the same, entry for entry.
     """
     N, L = r.shape[0], candidates.shape[1]
-    keep = _candidate_distances(r, n, l, alive, candidates) < 2.0 * R + skin
+    keep = candidate_distances(r, n, l, alive, candidates) < 2.0 * R + skin
     where, count = kept_indices(keep, size)  # the candidate of each entry, L past the last
     found = where < L
     pairs = jnp.where(found[None], candidates[:, jnp.minimum(where, L - 1)], N).astype(jnp.int32)

@@ -319,13 +319,13 @@ def test_a_list_too_small_is_grown_and_nothing_is_lost():
 @pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
 def test_prune_in_blocks_is_the_prune_of_every_candidate(dtype):
     """A prune tests its candidates in blocks and skips blocks without a real pair
-    (`contacts._candidate_distances`); its list is then gathered (`ranks.kept_indices`).
+    (`contacts.candidate_distances`); its list is then gathered (`ranks.kept_indices`).
     Reference: the distance of every candidate at once (`segment_distances`) and, in numpy,
     the candidates below 2R + skin in buffer order.  The buffer here (block 64, L = 1,024)
     has blocks of real pairs, blocks of padding only, and one block whose only real pairs
     come after padding (not jax-md's layout, which holds its pairs first: skipped by a
     test of the block's first entry, kept by the test of all of them)."""
-    from biofilm_jax.sim.contacts import _candidate_distances, prune, segment_distances
+    from biofilm_jax.sim.contacts import candidate_distances, prune, segment_distances
 
     c, p = cluster(dtype, m=40, seed=5)
     N = c.capacity
@@ -338,7 +338,7 @@ def test_prune_in_blocks_is_the_prune_of_every_candidate(dtype):
     cand = jnp.asarray(cand)
     # both compiled, as in a chunk (run op by op, without XLA's fused multiply-adds, the
     # distances differ in the last bit)
-    d = jax.jit(lambda c, q: _candidate_distances(c.r, c.n, c.l, c.alive, q, block=64))(c, cand)
+    d = jax.jit(lambda c, q: candidate_distances(c.r, c.n, c.l, c.alive, q, block=64))(c, cand)
     ref = jax.jit(lambda c, q: segment_distances(c.r, c.n, c.l, c.alive, q))(c, cand)
     np.testing.assert_array_equal(np.asarray(d), np.asarray(ref))  # bit for bit, +inf on padding
     assert np.isfinite(np.asarray(d)[760:768]).any()

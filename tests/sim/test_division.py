@@ -1,4 +1,4 @@
-"""Division on compacted mothers (`colony._divide`) and the daughters' contact-list entries
+"""Division on compacted mothers (`colony.divide_due`) and the daughters' contact-list entries
 (`contacts.add_division_pairs`), each against a plain numpy statement of its rule.
 
 The step works on at most K = `colony.division_batch(N)` dividing cells and writes at most
@@ -35,7 +35,7 @@ def _cells(n_cells, capacity, long_every, rng):
 
 
 def _reference_division(c, next_id, t, K):
-    """The rule of `colony._divide` in numpy: the dividing live cells in slot order, the
+    """The rule of `colony.divide_due` in numpy: the dividing live cells in slot order, the
     first min(K, free) of them divide, the k-th into its slot (daughter a, +n side) and the
     k-th free slot (daughter b), lengths ℓ_d = (ℓ − 2R)/2 at r ± (R + ℓ_d/2) n, ids
     next_id + 2k, next_id + 2k + 1."""
@@ -73,7 +73,7 @@ def test_more_due_than_the_batch_divide_over_two_steps_and_none_is_lost():
     total_new = 0
     for expect_new, expect_waiting in [(64, 136), (64, 72), (64, 8), (8, 0)]:
         ref, mothers, targets = _reference_division(c, next_id, t, K)
-        cells, ev, n_new, status, target, ok, waiting = colony._divide(
+        cells, ev, n_new, status, target, ok, waiting = colony.divide_due(
             c, jnp.int32(next_id), jnp.float64(t), ev, P64, key, StepOptions())
         assert (int(n_new), int(waiting), int(status)) == (expect_new, expect_waiting, 0)
         for k in ("alive", "id", "parent"):
@@ -107,7 +107,7 @@ def test_too_few_free_slots_is_raised_not_dropped():
     from biofilm_jax.errors import Status
 
     c = _cells(6, 8, 2, np.random.default_rng(0))  # slots 0, 2, 4 due; slots 6, 7 free
-    cells, ev, n_new, status, *_ = colony._divide(c, jnp.int32(6), jnp.float64(0.0), empty_events(64, jnp.float64),
+    cells, ev, n_new, status, *_ = colony.divide_due(c, jnp.int32(6), jnp.float64(0.0), empty_events(64, jnp.float64),
                                                   P64, jax.random.PRNGKey(0), StepOptions())
     assert int(n_new) == 2 and int(status) & Status.CELL_SLOTS
     assert int(cells.alive.sum()) == 8
