@@ -11,10 +11,13 @@ One step of length dt (s):
 4. division of every cell with ℓ ≥ ℓ_div = 2ℓ0 + 2R into two daughters at
    r ± (R + ℓ_d/2) n of length ℓ_d = (ℓ − 2R)/2 (= ℓ0 at ℓ = ℓ_div; the
    generalisation keeps the seed's "same total cell length" when a step
-   overshoots ℓ_div), placed into free slots found by prefix sums; each
-   daughter gets a new id, its mother's id as parent, the birth time, and a
-   growth rate drawn from N(⟨α⟩, sd²) keyed by its id (so results do not
-   depend on the capacity or on how the run was chunked).
+   overshoots ℓ_div), placed into free slots found by compaction
+   (`ranks.kept_indices`); each daughter gets a new id, its mother's id as
+   parent, the birth time, and a growth rate drawn from N(⟨α⟩, sd²) keyed by its
+   id (so results do not depend on the capacity or on how the run was chunked).
+   At most `division_batch` cells divide in one step; one due beyond it waits a
+   step (counted in ``SimCarry.n_deferred``; the batch grows with the capacity,
+   so a run with a wait is the one place where the capacity would show).
 
 Nothing is dropped: when there are fewer free slots than dividing cells, or
 the event buffer, the neighbour list or the contact list overflows, a bit of the
