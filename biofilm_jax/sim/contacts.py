@@ -117,8 +117,9 @@ def segment_distances(r, n, l, alive, pairs):
     return jnp.where(valid, jnp.sqrt(dot(d, d)), jnp.inf)
 
 
-#: Candidates per block of a prune's distance test (`prune`): blocks past the last listed
-#: jax-md pair are skipped.
+#: Candidates per block of a prune's distance test (`prune`): blocks without a real jax-md
+#: pair are skipped.  Buffers of fewer than 8 blocks are tested whole (the skip would not
+#: pay for the loop's compile: the default run's lists stay below it).
 PRUNE_BLOCK = 16384
 
 
@@ -136,12 +137,12 @@ def candidate_distances(r, n, l, alive, candidates, block: int = PRUNE_BLOCK):
 
     jax-md's buffer holds its pairs first and padding (index N) after, ~5× more entries
     than pairs (the buffer is sized for the densest colony of that capacity).  The
-    candidates are tested in blocks of about ``block``, and a block without a real pair
-    is skipped (``lax.cond``): its entries are padding, +inf either way.  Each distance is
+    candidates of a buffer of at least 8 blocks are tested in blocks of about ``block``,
+    and a block without a real pair is skipped (``lax.cond``): its entries are padding, +inf either way.  Each distance is
     its own elementwise computation, so a block's values are those of the whole buffer at
     once."""
     N, L = r.shape[0], candidates.shape[1]
-    nb = _blocks(L, block) if L > block else 0
+    nb = _blocks(L, block) if L >= 8 * block else 0
     if nb <= 1:
         return segment_distances(r, n, l, alive, candidates)
     cand = candidates.reshape(2, nb, L // nb)  # row-major: each block's two rows, no copy

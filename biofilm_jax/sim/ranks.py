@@ -19,11 +19,15 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-__all__ = ["kept_indices", "OUTPUT_BLOCK"]
+__all__ = ["kept_indices", "OUTPUT_BLOCK", "BLOCKED_FROM"]
 
 #: Outputs per block of `kept_indices` (for a ``size`` that is a multiple of it): blocks
 #: past the count are filled, not searched.
 OUTPUT_BLOCK = 8192
+#: The smallest ``size`` computed in blocks by default: below it the searches cost less than
+#: the loop's compile (the default run, whose lists stay below it, compiled ~5 s slower in
+#: all with blocks from 8,192 on).
+BLOCKED_FROM = 65536
 
 
 def _words(keep):
@@ -41,7 +45,7 @@ def _below(words, b):
     return jax.lax.population_count(words & ((jnp.uint32(1) << b) - jnp.uint32(1))).astype(jnp.int32)
 
 
-def kept_indices(keep, size: int):
+def kept_indices(keep, size: int, block: int | None = None):
     """(indices, count): the positions of the first ``size`` kept entries of the bool vector
     ``keep`` (L,), in order, as int32 (size,) filled with L beyond the last one — what
     ``jnp.nonzero(keep, size=size, fill_value=L)[0]`` gives — and how many are kept in all.
@@ -56,8 +60,9 @@ def kept_indices(keep, size: int):
     slot: 2.0 KB of temporaries per slot by `memory_analysis`, less than that comparison
     alone would take, against 6.8 KB for a scatter of ranks from a prefix count).
 
-    A ``size`` above `OUTPUT_BLOCK` and a multiple of it is computed in blocks of outputs,
-    and a block that starts past the count is filled with L without its searches
+    A ``size`` of at least `BLOCKED_FROM` and a multiple of `OUTPUT_BLOCK` (or of ``block``,
+    if given: blocks of that many outputs whatever the size) is computed in blocks of
+    outputs, and a block that starts past the count is filled with L without its searches
     (``lax.cond``): the buffers this serves hold several times their count.  The integers
     are the same either way.
     """
@@ -80,12 +85,13 @@ def kept_indices(keep, size: int):
             bit = jnp.where(_below(word, up.astype(jnp.uint32)) <= r, up, bit)
         return jnp.where(found, 32 * w + bit, L)
 
-    nb = size // OUTPUT_BLOCK if size > OUTPUT_BLOCK and size % OUTPUT_BLOCK == 0 else 1
+    B = block if block is not None else (OUTPUT_BLOCK if size >= BLOCKED_FROM else size)
+    nb = size // B if size > B and size % B == 0 else 1
     if nb == 1:
         return outputs(jnp.arange(size, dtype=jnp.int32)), count
     # buffers are sized for the densest case: outputs past the count are L, found without a search
-    fill = jnp.full((OUTPUT_BLOCK,), L, jnp.int32)
-    starts = jnp.arange(nb, dtype=jnp.int32) * OUTPUT_BLOCK
+    fill = jnp.full((B,), L, jnp.int32)
+    starts = jnp.arange(nb, dtype=jnp.int32) * B
     out = jax.lax.map(lambda k0: jax.lax.cond(
-        k0 < count, lambda k0: outputs(k0 + jnp.arange(OUTPUT_BLOCK, dtype=jnp.int32)), lambda k0: fill, k0), starts)
+        k0 < count, lambda k0: outputs(k0 + jnp.arange(B, dtype=jnp.int32)), lambda k0: fill, k0), starts)
     return out.reshape(-1), count

@@ -238,24 +238,27 @@ def test_jax_md_imported_alone_still_imports_whole():
 
 def test_kept_indices_is_numpys_nonzero():
     """`ranks.kept_indices` (population counts of 32-bit words, binary searches) against
-    numpy's nonzero (sizes of 40,960 = 5 blocks of `OUTPUT_BLOCK`: with ~11,000 kept, the
-    count ends inside the second block and the last three are filled unsearched; with
-    ~74,000, every block is searched), for lengths that are and are not
+    numpy's nonzero, unblocked and in blocks (sizes of 40,960 = 5 blocks of `OUTPUT_BLOCK`:
+    with ~11,000 kept, the count ends inside the second block and the last three are
+    filled unsearched; with ~74,000, every block is searched), for lengths that are and are not
     multiples of 32, empty and full masks, and buffers shorter and longer than the count."""
     import jax
 
-    from biofilm_jax.sim.ranks import OUTPUT_BLOCK, kept_indices
+    from biofilm_jax.sim.ranks import BLOCKED_FROM, OUTPUT_BLOCK, kept_indices
 
     assert 40_960 // OUTPUT_BLOCK == 5 and 40_960 % OUTPUT_BLOCK == 0  # the blocked cases below
-    kept = jax.jit(kept_indices, static_argnums=1)
+    kept = jax.jit(kept_indices, static_argnums=(1, 2))
     rng = np.random.default_rng(3)
     for L, p, size in [(1, 1.0, 1), (31, 0.5, 40), (32, 1.0, 32), (33, 0.0, 5), (1000, 0.03, 20),
                        (368_640, 0.03, 40_960), (368_640, 0.2, 40_960), (4097, 0.9, 100)]:
         keep = rng.random(L) < p
-        idx, count = kept(jnp.asarray(keep), size)
         want = np.nonzero(keep)[0][:size]
-        np.testing.assert_array_equal(np.asarray(idx), np.concatenate([want, np.full(size - len(want), L)]))
-        assert idx.dtype == jnp.int32 and int(count) == int(keep.sum())
+        # by default (blocks from BLOCKED_FROM outputs on), and in blocks of OUTPUT_BLOCK
+        for block in (None, OUTPUT_BLOCK):
+            idx, count = kept(jnp.asarray(keep), size, block)
+            np.testing.assert_array_equal(np.asarray(idx), np.concatenate([want, np.full(size - len(want), L)]))
+            assert idx.dtype == jnp.int32 and int(count) == int(keep.sum())
+    assert BLOCKED_FROM > 40_960  # so the default above searched every output
 
 
 @pytest.mark.parametrize("dtype", ["float32", "float64"])
