@@ -138,9 +138,9 @@ def candidate_distances(r, n, l, alive, candidates, block: int = PRUNE_BLOCK):
     jax-md's buffer holds its pairs first and padding (index N) after, ~5× more entries
     than pairs (the buffer is sized for the densest colony of that capacity).  The
     candidates of a buffer of at least 8 blocks are tested in blocks of about ``block``,
-    and a block without a real pair is skipped (``lax.cond``): its entries are padding, +inf either way.  Each distance is
-    its own elementwise computation, so a block's values are those of the whole buffer at
-    once."""
+    and a block without a real pair is skipped (``lax.cond``): its entries are padding,
+    +inf either way.  Each distance is its own elementwise computation, so a block's
+    values are those of the whole buffer at once."""
     N, L = r.shape[0], candidates.shape[1]
     nb = _blocks(L, block) if L >= 8 * block else 0
     if nb <= 1:
