@@ -33,11 +33,14 @@ load per length (F = 2 E ℓ δ), contact area ℓ √(R δ).
 
 from __future__ import annotations
 
+import functools
 import math
+import operator
 
 import jax.numpy as jnp
 import numpy as np
 
+from .fusion import boundary
 from .safe import safe_div, safe_sqrt
 
 __all__ = [
@@ -209,11 +212,14 @@ def area_moments(r, n, l, R):
     sin2 = n_z * n_z
     cos2 = 1.0 - sin2
     w, s, W, _, (s_a, s_b) = _contact_quadrature(r[..., 2], n_z, l, R)
-    # summed over a (…, 4) node axis, not node by node as in `contact_integrals`: the
-    # reduction is a fusion boundary, and without it XLA:CPU fused the whole quadrature
-    # into the loop of every element of the (N, 3, 3) friction (`mobility`), 2.5× slower
-    w, s, W = (jnp.stack(x, -1) for x in (w, s, W))
-    cyl = [jnp.sum(W * w * s**j, axis=-1) for j in range(3)]
+    # summed node by node, in node order, then ended by a fusion boundary (`fusion.boundary`):
+    # without one XLA:CPU fused the whole quadrature into the loop of every element of the
+    # (N, 3, 3) friction (`mobility`), 2.5× slower.  (A jnp.sum over a (…, 4) node axis was
+    # that boundary before, but XLA:CPU sums such a minor axis in an order that depends on
+    # the array's length: from 1,024 cells on, a cell's friction came out 1 ulp apart, so
+    # the capacity was part of the run.)
+    cyl = boundary(*(functools.reduce(operator.add, [W[k] * w[k] * s[k]**j for k in range(len(w))])
+                     for j in range(3)))
     # Θ term: ∫_{s_a}^{s_b} s^j ds, closed form.
     sph = [(s_b ** (j + 1) - s_a ** (j + 1)) / (j + 1) for j in range(3)]
     return jnp.stack(

@@ -33,10 +33,13 @@ and kept valid by a bound on how far each cell's centre line has moved:
 * a removed cell's pairs are dropped (its slot may be reused by a daughter).
 
 Every listed pair is evaluated exactly (extra pairs contribute zero), so the
-forces are those of the full neighbour list; the tests compare them.  When the
-division pairs do not fit in the buffer, a prune is forced at the next step
-(which rebuilds from the jax-md list, where the new slots are found); only a
-prune that does not fit raises ``overflow``, and the host grows the buffer.
+forces are those of the full neighbour list; the tests compare them.  A prune
+lists its pairs in `canonical_order` (by slot), so the order of the pair sums does
+not depend on the jax-md list's bins or rebuilds, and so not on the grid or the
+capacity; when the division pairs do not fit after the last entry in use, the
+list is compacted (the same sums).  A prune or a division whose pairs do not fit
+raises ``overflow``, and the host grows the buffer and redoes the chunk: the
+list's size is never part of the run either.
 """
 
 from __future__ import annotations
@@ -54,7 +57,7 @@ from .loops import any_member
 from .neighbors import box_positions
 from .ranks import kept_indices
 
-__all__ = ["ContactList", "centre_line_move", "empty_contacts", "segment_distances", "prune", "needs_prune",
+__all__ = ["ContactList", "centre_line_move", "empty_contacts", "segment_distances", "prune", "canonical_order", "needs_prune",
            "drop_dead", "add_division_pairs", "division_pairs_batch", "candidate_distances", "PRUNE_BLOCK", "PairSource", "DensePairs", "ContactListSource", "PrunedPairs", "ListedPairs"]
 
 
@@ -74,7 +77,7 @@ class ContactList:
       r_ref, n_ref, l_ref: (N, 3), (N, 3), (N,) reference state of each slot
         (at the prune, or at birth); b0: (N,) μm, bound at the reference.
       stale: bool, force a prune before the next force evaluation.
-      overflow: bool, a prune found more than P pairs (the host grows P).
+      overflow: bool, a prune or a division found more pairs than fit (the host grows P).
       n_prunes: int32, prunes so far in this chunk (diagnostics).
     """
 
@@ -155,19 +158,33 @@ def candidate_distances(r, n, l, alive, candidates, block: int = PRUNE_BLOCK):
     return jax.lax.map(one, (cand[0], cand[1])).reshape(-1)
 
 
-def prune(candidates, r, n, l, alive, R, skin, size: int, n_prunes):
-    """Contact list of the candidate pairs (jax-md idx, (2, M)) with d_ij < 2R + skin.
+def canonical_order(pairs):
+    """The pairs (2, P) sorted by (first, second) slot: padding (N, N) last.
+
+    The pair sums (forces, stiffness blocks) run in entry order, so this order is part of
+    the run.  Sorted by slots, it no longer depends on where the candidates came from —
+    jax-md's bins, and so the grid, the box and the capacity they are sized by, or when
+    the jax-md list was last rebuilt — only on which pairs are listed."""
+    a, b = jax.lax.sort((pairs[0], pairs[1]), num_keys=2)
+    return jnp.stack([a, b])
+
+
+def prune(candidates, r, n, l, alive, R, skin, size: int, n_prunes, sort: bool = True):
+    """Contact list of the candidate pairs (jax-md idx, (2, M), first index < second) with
+    d_ij < 2R + skin, in `canonical_order` (``sort=False``: in candidate order, for
+    candidates already in that order, e.g. `energy.all_pairs`).
 
     Returns a fresh `ContactList` of ``size`` entries, referenced to the current state; ``overflow``
     when more pairs qualify than fit (those beyond ``size`` are not listed).  The kept
-    candidates are gathered in order (`ranks.kept_indices`), not scattered: the list is
-    the same, entry for entry.
+    candidates are gathered in order (`ranks.kept_indices`), not scattered.
     """
     N, L = r.shape[0], candidates.shape[1]
     keep = candidate_distances(r, n, l, alive, candidates) < 2.0 * R + skin
     where, count = kept_indices(keep, size)  # the candidate of each entry, L past the last
     found = where < L
     pairs = jnp.where(found[None], candidates[:, jnp.minimum(where, L - 1)], N).astype(jnp.int32)
+    if sort:
+        pairs = canonical_order(pairs)
     return ContactList(pairs=pairs, count=jnp.minimum(count, size), r_ref=r, n_ref=n, l_ref=l,
                        b0=jnp.zeros_like(l), stale=jnp.asarray(False), overflow=count > size,
                        n_prunes=n_prunes + 1)
@@ -188,14 +205,24 @@ def drop_dead(cl: ContactList, alive) -> ContactList:
     return dataclasses.replace(cl, pairs=jnp.where(ok[None], cl.pairs, N))
 
 
-def division_pairs_batch(capacity: int, size: int) -> int:
+def division_pairs_batch(size: int) -> int:
     """The batch of `add_division_pairs` (listed pairs with a dividing end, mothers, new
-    entries per step): max(256, capacity/16), at most the list's size.  A division adds one
-    entry per listed pair of each daughter and one for the sisters (~10 at the default
-    skin), and ~1 cell in 1,500 divides per step of 2 s (ln2·dt/τ_d, τ_d = 35 min), so the
-    batch is ~10× what a step needs at every size; beyond it the list goes stale (a prune
-    at the next step), nothing is lost."""
-    return min(size, max(256, capacity // 16))
+    entries per step) for a list of ``size`` entries: max(256, size/64), at most the size
+    (= max(256, N/16) at the runs' 4 entries per slot).  A division adds one entry per listed
+    pair of each daughter and one for the sisters (~10 at the default skin), and ~1 cell in
+    1,500 divides per step of 2 s (ln2·dt/τ_d, τ_d = 35 min), so the batch is ~10× what a
+    step needs at every size.  What does not fit raises ``overflow``: the host grows the
+    list (and with it the batch) and redoes the chunk, nothing is lost."""
+    return min(size, max(256, size // 64))
+
+
+def compacted(cl: ContactList) -> ContactList:
+    """The list with its dropped entries (index N, `drop_dead`) squeezed out, the others in
+    their order: the same pair sums, bit for bit (a dropped entry contributes nothing)."""
+    N, P = cl.r_ref.shape[0], cl.size
+    where, count = kept_indices(cl.pairs[0] < N, P)
+    pairs = jnp.where((where < P)[None], cl.pairs[:, jnp.minimum(where, P - 1)], N)
+    return dataclasses.replace(cl, pairs=pairs.astype(jnp.int32), count=count)
 
 
 def add_division_pairs(cl: ContactList, divided, target, before, after) -> ContactList:
@@ -212,14 +239,16 @@ def add_division_pairs(cl: ContactList, divided, target, before, after) -> Conta
     the second, the third, and the divisions in slot order — written after the last
     entry in use.  The listed pairs with a dividing end are compacted first
     (`ranks.kept_indices`, gathers), then the new entries among them, so the work goes
-    with ``divided``, not with the list.  Each batch holds `division_pairs_batch`; when
-    the pairs with a dividing end, the mothers or the new entries do not fit in it (or in
-    the list), what does not fit is not written and the list is marked stale (a prune at
-    the next step finds them).
+    with ``divided``, not with the list.  When the new entries do not fit after the last
+    entry in use, the list is `compacted` first (the same sums).  Each batch holds
+    `division_pairs_batch`; when the pairs with a dividing end, the mothers or the new
+    entries do not fit in it, or the new entries in the compacted list, the list raises
+    ``overflow`` (the host grows it and redoes the chunk) and goes stale.  So the list's
+    size is never part of the run: a run with a larger list gives the same bits.
     """
     N = divided.shape[0]
     P = cl.size
-    B = division_pairs_batch(N, P)
+    B = division_pairs_batch(P)
     i, j = cl.pairs[0], cl.pairs[1]
     ok = (i < N) & (j < N)
     ic, jc = jnp.minimum(i, N - 1), jnp.minimum(j, N - 1)
@@ -240,10 +269,11 @@ def add_division_pairs(cl: ContactList, divided, target, before, after) -> Conta
     new, n_new = kept_indices(flags, B)   # (B,) positions of the new entries in order
     g = jnp.minimum(new, flags.shape[0] - 1)
     k = jnp.arange(B, dtype=jnp.int32)
+    cl = jax.lax.cond(cl.count + jnp.minimum(n_new, B) > P, compacted, lambda c: c, cl)
     slot = jnp.where(k < n_new, cl.count + k, P)
     pairs = cl.pairs.at[0, slot].set(a[g], mode="drop").at[1, slot].set(b[g], mode="drop")
     total = cl.count + n_new
-    missed = (n_touched > B) | (jnp.sum(divided) > B) | (n_new > B)
+    missed = (n_touched > B) | (jnp.sum(divided) > B) | (n_new > B) | (total > P)
 
     # references: each daughter's birth state, with its mother's bound plus its turn
     r_m, n_m, l_m = before
@@ -258,7 +288,8 @@ def add_division_pairs(cl: ContactList, divided, target, before, after) -> Conta
     turn = 0.5 * after.l * jnp.sqrt(jnp.sum(dn * dn, -1))
     live = born[:, None]
     return dataclasses.replace(
-        cl, pairs=pairs, count=jnp.minimum(cl.count + jnp.minimum(n_new, B), P), stale=cl.stale | (total > P) | missed,
+        cl, pairs=pairs, count=jnp.minimum(cl.count + jnp.minimum(n_new, B), P), stale=cl.stale | missed,
+        overflow=cl.overflow | missed,
         r_ref=jnp.where(live, after.r, cl.r_ref), n_ref=jnp.where(live, after.n, cl.n_ref),
         l_ref=jnp.where(born, after.l, cl.l_ref), b0=jnp.where(born, at_daughters(b_m) + turn, cl.b0))
 
@@ -308,6 +339,9 @@ class ContactListSource(PairSource):
     of the re-prune, removal and division rules shared by `ListedPairs` and
     `PrunedPairs`."""
 
+    #: The candidates come in `canonical_order` already (a prune then keeps it without a sort).
+    candidates_in_order = False
+
     def candidates_now(self, cells):
         """(source, candidates (2, M)): the candidate pairs of a prune now."""
         raise NotImplementedError
@@ -318,7 +352,7 @@ class ContactListSource(PairSource):
         def redo(s):
             s, candidates = s.candidates_now(cells)
             cl = prune(candidates, cells.r, cells.n, cells.l, cells.alive, params.R, s.skin,
-                       s.contacts.size, s.contacts.n_prunes)
+                       s.contacts.size, s.contacts.n_prunes, sort=not s.candidates_in_order)
             return dataclasses.replace(s, contacts=dataclasses.replace(cl, overflow=cl.overflow | s.contacts.overflow))
 
         s = jax.lax.cond(any_member(needs_prune(self.contacts, cells, self.skin), self.batch_axis), redo, lambda s: s, self)
@@ -377,6 +411,8 @@ class PrunedPairs(ContactListSource):
       skin: μm, the contact list's skin s.
       batch_axis: static; as `ListedPairs.batch_axis`.
     """
+
+    candidates_in_order = True  # `energy.all_pairs`: i < j, by i then j
 
     candidates: Any
     contacts: ContactList

@@ -24,3 +24,58 @@ def test_buckets_are_increasing_and_at_most_125_percent_apart():
     # consecutive buckets differ by 1.25, 1.2, 1.1667, 1.1429 (= 1.25/1, 1.5/1.25, 1.75/1.5, 2/1.75)
     assert max(ratios) <= 1.25 + 1e-12
     assert len(CAPACITY_STEPS) == 4  # four compiles per doubling at most
+
+
+def _colony(dtype, capacity):
+    """40 packed horizontal cells of random length up to ℓ_div (many divide within minutes)
+    and one detached cell (removed at the first step), in ``capacity`` slots."""
+    import jax.numpy as jnp
+    import numpy as np
+
+    from biofilm_jax.config import parse_config
+    from biofilm_jax.sim.colony import new_carry
+    from biofilm_jax.sim.scenes import packed_colony
+    from biofilm_jax.sim.state import make_state
+
+    cfg = parse_config({"model": {"mode": "quasi3d"}, "run": {"dtype": "float32", "dt_s": 2.0}})
+    p = cfg.params
+    r, n, _ = packed_colony(40, p, seed=1)
+    l = np.random.default_rng(5).uniform(float(p.l0), 0.999 * float(p.l_div), len(r))
+    r[:, 0] *= 1.3
+    r, n, l = np.r_[r, [[0.0, 0.0, 4.0]]], np.r_[n, [[1.0, 0.0, 0.0]]], np.r_[l, 1.0]
+    state = make_state(r, n, l, float(p.alpha_mean), capacity=capacity, dtype=dtype)
+    state = state.replace(alpha=jnp.where(state.alive, float(p.alpha_mean), 0.0))
+    return cfg, new_carry(state, h=2.0, next_id=len(l))
+
+
+def test_the_capacity_grid_and_list_sizes_are_not_part_of_the_run():
+    """A chunk of 300 steps (≥ 10 divisions, a removal, re-prunes) in 128 and in 1,280 slots
+    — different grids, boxes and jax-md bins, and on either side of the length (1,024) from
+    which XLA:CPU once summed a cell's friction in another order — and with a contact list
+    of 1 entry per slot, which overflows and is grown and the chunk redone: the same live
+    cells, bit for bit.  The pair sums run in `contacts.canonical_order`, a division whose
+    pairs do not fit compacts the list or overflows it, never forces a prune (issue 11)."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from biofilm_jax.sim.run import Run
+
+    out = []
+    for capacity, per_slot in [(128, 4), (1280, 4), (128, 1)]:
+        cfg, carry = _colony(jnp.float32, capacity)
+        run = Run(cfg, jnp.float32, jax.random.PRNGKey(0))
+        run.contacts_per_slot = per_slot
+        run.regrid(carry)
+        new = run.advance(carry, 300)
+        alive = np.asarray(new.cells.alive)
+        order = np.argsort(np.asarray(new.cells.id)[alive])
+        out.append({k: np.asarray(getattr(new.cells, k))[alive][order] for k in ("id", "r", "n", "l", "alpha")})
+        out[-1]["counts"] = (int(new.n_divisions), int(new.n_removed), run.contacts_per_slot)
+    (a, *others) = out
+    assert a["counts"][0] >= 10 and a["counts"][1] == 1
+    assert out[2]["counts"][2] > 1  # the 1-per-slot list overflowed and was grown
+    for b in others:
+        assert a["counts"][:2] == b["counts"][:2]
+        for k in ("id", "r", "n", "l", "alpha"):
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)

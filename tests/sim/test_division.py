@@ -4,7 +4,8 @@
 The step works on at most K = `colony.division_batch(N)` dividing cells and writes at most
 B = `contacts.division_pairs_batch` new list entries: these tests check that within those
 batches the result is the rule, slot for slot and entry for entry, and that beyond them
-nothing is lost (a due cell waits a step, counted; missed list entries make the list stale).
+nothing is lost (a due cell waits a step, counted; missed list entries raise the list's
+overflow, so the host grows it and redoes the chunk).
 """
 
 import dataclasses
@@ -132,14 +133,14 @@ def _reference_pairs(pairs, count, divided, target, N):
     return out, len(new)
 
 
-def test_division_pairs_follow_the_rule_and_a_missed_batch_makes_the_list_stale():
+def test_division_pairs_follow_the_rule_and_a_missed_batch_overflows():
     """A random list of 300 pairs over 200 slots, 30 mothers: the new entries equal the
     numpy rule entry for entry (B = 256 holds them); with 150 mothers they do not fit in B
-    and the list is marked stale, so the next step prunes (nothing is lost).  (The pairs
+    and the list raises ``overflow`` (the host grows it and redoes the chunk) and goes stale.  (The pairs
     are random, so a pair may be listed twice: the rule holds entry by entry all the same.)"""
     rng = np.random.default_rng(11)
     N, P = 256, 2048
-    assert division_pairs_batch(N, P) == 256
+    assert division_pairs_batch(P) == 256
     c = _cells(200, N, 1, rng)
     for n_mothers, stale in [(30, False), (150, True)]:
         cl = empty_contacts(N, P, jnp.float64)
@@ -157,7 +158,7 @@ def test_division_pairs_follow_the_rule_and_a_missed_batch_makes_the_list_stale(
         target[mothers] = 200 + np.arange(n_mothers) % (N - 200)  # daughter b's slot (any free one)
         out = add_division_pairs(cl, jnp.asarray(divided), jnp.asarray(target), (c.r, c.n, c.l), c)
         ref, n_new = _reference_pairs(listed, count, divided, target, N)
-        assert bool(out.stale) == stale
+        assert bool(out.stale) == bool(out.overflow) == stale
         assert stale == (n_new > 256)
         if not stale:
             np.testing.assert_array_equal(np.asarray(out.pairs), ref)
@@ -183,3 +184,36 @@ def test_a_step_counts_the_divisions_that_wait():
     two = simulate_dense(carry, P64, jnp.float64(2.0), key, 2, opts)
     assert (int(two.n_divisions), int(two.n_deferred), int(two.status)) == (100, 36, 0)
     assert int(two.cells.alive.sum()) == 200
+
+
+def test_division_pairs_that_do_not_fit_compact_the_list_first():
+    """A list whose entries in use reach its end, with dropped entries (index N) among them:
+    the new entries go after the list *compacted* (its live entries in their order, so the
+    same pair sums) — the numpy rule applied to the compacted list, entry for entry.  When
+    they do not fit even then, the list overflows (the host grows it and redoes the chunk)."""
+    rng = np.random.default_rng(3)
+    N, P = 256, 320
+    c = _cells(200, N, 1, rng)
+    for n_dropped, fits in [(120, True), (10, False)]:
+        listed = np.full((2, P), N, np.int32)
+        a = rng.integers(0, 200, P)
+        b = (a + rng.integers(1, 200, P)) % 200
+        listed[:] = np.sort(np.stack([a, b]), 0)
+        listed[:, rng.choice(P, n_dropped, replace=False)] = N
+        cl = dataclasses.replace(empty_contacts(N, P, jnp.float64), pairs=jnp.asarray(listed), count=jnp.int32(P),
+                                 stale=jnp.asarray(False))
+        mothers = np.sort(rng.choice(200, 12, replace=False))
+        divided = np.zeros(N, bool)
+        divided[mothers] = True
+        target = np.full(N, N, np.int32)
+        target[mothers] = 200 + np.arange(12)
+        out = add_division_pairs(cl, jnp.asarray(divided), jnp.asarray(target), (c.r, c.n, c.l), c)
+        live = listed[:, listed[0] < N]
+        squeezed = np.full((2, P), N, np.int32)
+        squeezed[:, :live.shape[1]] = live
+        ref, n_new = _reference_pairs(squeezed, live.shape[1], divided, target, N)
+        assert fits == (live.shape[1] + n_new <= P)
+        assert bool(out.overflow) == bool(out.stale) == (not fits)
+        if fits:
+            np.testing.assert_array_equal(np.asarray(out.pairs), ref)
+            assert int(out.count) == live.shape[1] + n_new
