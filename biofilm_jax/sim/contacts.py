@@ -58,7 +58,7 @@ from .neighbors import box_positions
 from .ranks import kept_indices
 
 __all__ = ["ContactList", "centre_line_move", "empty_contacts", "segment_distances", "prune", "canonical_order", "needs_prune",
-           "drop_dead", "add_division_pairs", "division_pairs_batch", "candidate_distances", "PRUNE_BLOCK", "PairSource", "DensePairs", "ContactListSource", "PrunedPairs", "ListedPairs"]
+           "drop_dead", "compacted", "add_division_pairs", "division_pairs_batch", "candidate_distances", "PRUNE_BLOCK", "PairSource", "DensePairs", "ContactListSource", "PrunedPairs", "ListedPairs"]
 
 
 def centre_line_move(dr, dn, l):

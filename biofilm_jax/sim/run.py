@@ -121,7 +121,9 @@ def capacity_at_least(n: float) -> int:
     Every per-cell and per-pair term of the step runs over all slots, dead ones
     included, so the step's cost is that of its capacity: with ×2 growth a colony ran
     in 50–100 % full arrays, with these buckets in 80–100 %, at the price of up to
-    four compiles per doubling instead of one (a default 10-h run still has four).
+    four compiles per doubling instead of one.  The capacity is not part of the run
+    (`contacts.canonical_order`; tests/sim/test_capacity.py), so the buckets are a choice
+    of speed alone.
     """
     cap = 64
     while cap < n and cap < 1024:
@@ -138,9 +140,18 @@ def capacity_at_least(n: float) -> int:
 
 def _grown_capacity(capacity: int, n_alive: int, small_factor: int = 4) -> int:
     """The next cell capacity: the bucket after ``capacity`` (`capacity_at_least`;
-    ×``small_factor`` below 1,024 slots), and at least 1.25 × the live cells."""
+    ×``small_factor`` below 1,024 slots, and past 1,024 to 1,280), and at least 1.25 × the
+    live cells.
+
+    A growth that would land on 1,024 slots goes on to 1,280: a colony that outgrows 256
+    (or 512) slots and then passes 1,024 cells would need 1,280 within a quarter of a
+    doubling, so the 1,024-slot program would cost a compile (~9 s cold, ~2.5 s warm on
+    a 2-core machine) for a short stay; one that stops below 1,024 cells pays 25 % more
+    per step instead.  (The default 10-h run: 256 → 1,280 slots, two programs instead of
+    three, the same cells bit for bit.)"""
     cap = small_factor * capacity if capacity < 1024 else capacity_at_least(capacity + 1)
-    return max(cap, capacity_at_least(1.25 * n_alive))
+    cap = max(cap, capacity_at_least(1.25 * n_alive))
+    return capacity_at_least(1025) if cap == 1024 else cap
 
 
 class Run:
@@ -152,7 +163,7 @@ class Run:
     k)`` the carry k steps later, with every buffer grown as needed.
     """
 
-    #: Capacity growth factor below 1,024 slots (`_grown_capacity`).
+    #: Capacity growth factor below 1,024 slots (`_grown_capacity`; 1,024 itself is skipped).
     small_growth = 4
 
     def __init__(self, cfg, dtype=None, key=None):

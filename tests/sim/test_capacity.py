@@ -79,3 +79,15 @@ def test_the_capacity_grid_and_list_sizes_are_not_part_of_the_run():
         assert a["counts"][:2] == b["counts"][:2]
         for k in ("id", "r", "n", "l", "alpha"):
             np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def test_growth_skips_the_1024_bucket():
+    """`run._grown_capacity`: ×4 (a run) or ×2 (a batch) below 1,024 slots, but a growth
+    that would land on 1,024 goes on to 1,280 (a colony passing 1,024 cells needs 1,280
+    soon after: one compile fewer); from 1,280 on, the next bucket."""
+    from biofilm_jax.sim.run import _grown_capacity
+
+    assert [_grown_capacity(c, 0, 4) for c in (64, 256, 1280, 1536)] == [256, 1280, 1536, 1792]
+    assert [_grown_capacity(c, 0, 2) for c in (64, 128, 256, 512)] == [128, 256, 512, 1280]
+    assert _grown_capacity(256, 900, 4) == 1280       # 1.25 × 900 = 1,125 > 1,024 anyway
+    assert _grown_capacity(1280, 1500, 4) == 2048     # at least 1.25 × the live cells
