@@ -2,7 +2,7 @@
 
 A run's jitted chunk (`colony.run_chunk`) is compiled once per capacity of cell slots,
 and XLA takes seconds for each (most of a short run's wall time from a cold cache).
-The capacity a run grows to next is known in advance (`run._grown_capacity`), and so is
+The capacity a run grows to next is known in advance (`run.grown_capacity`), and so is
 the rest of that program's signature (buffer sizes, the neighbour grid of that
 capacity), so `CompileAhead` compiles it in a background thread (``jax.jit(...).lower(
 ...).compile()``, which releases the GIL) while the current capacity's chunks run on the

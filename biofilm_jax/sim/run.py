@@ -48,7 +48,7 @@ from .schemes import Adaptive, scheme_named
 from .state import make_state
 
 __all__ = ["simulate", "resume", "Run", "RunResult", "initial_carry", "summarize_cells", "StepTooLargeError",
-           "NonFiniteStateError", "run_dtype"]
+           "NonFiniteStateError", "run_dtype", "capacity_at_least", "grown_capacity"]
 
 #: jax-md's own skin (dr_threshold, μm).  The jax-md list is consulted only when the
 #: contact list is re-pruned — by then a division has almost always moved a cell by
@@ -138,7 +138,7 @@ def capacity_at_least(n: float) -> int:
         base *= 2
 
 
-def _grown_capacity(capacity: int, n_alive: int, small_factor: int = 4) -> int:
+def grown_capacity(capacity: int, n_alive: int, small_factor: int = 4) -> int:
     """The next cell capacity: the bucket after ``capacity`` (`capacity_at_least`;
     ×``small_factor`` below 1,024 slots, and past 1,024 to 1,280), and at least 1.25 × the
     live cells.
@@ -163,7 +163,7 @@ class Run:
     k)`` the carry k steps later, with every buffer grown as needed.
     """
 
-    #: Capacity growth factor below 1,024 slots (`_grown_capacity`; 1,024 itself is skipped).
+    #: Capacity growth factor below 1,024 slots (`grown_capacity`; 1,024 itself is skipped).
     small_growth = 4
 
     def __init__(self, cfg, dtype=None, key=None):
@@ -285,7 +285,7 @@ class Run:
         t_left = float(self.cfg.run.t_end) - float(carry.t)
         if self.ahead is None or n_alive * math.exp(min(50.0, float(self.cfg.params.alpha_mean) * t_left)) <= c.capacity:
             return
-        cap = _grown_capacity(c.capacity, 0, self.small_growth)
+        cap = grown_capacity(c.capacity, 0, self.small_growth)
         nxt = dataclasses.replace(self.chunk_start(carry), cells=c.with_capacity(cap),
                                   events=empty_events(max(carry.events.div_t.shape[0], cap), self.dtype))
         grid = NeighborGrid.build(np.asarray(c.r)[np.asarray(c.alive), :2], cap, self.cutoff, JAXMD_SKIN,
@@ -348,7 +348,7 @@ class Run:
         E = starts[0].events.div_t.shape[0]
         if status & Status.CELL_SLOTS:
             n_alive = max(int(np.sum(np.asarray(s.cells.alive))) for s in starts)
-            cap = _grown_capacity(starts[0].cells.capacity, n_alive, self.small_growth)
+            cap = grown_capacity(starts[0].cells.capacity, n_alive, self.small_growth)
             starts = [dataclasses.replace(s, cells=s.cells.with_capacity(cap), events=empty_events(max(E, cap), self.dtype))
                       for s in starts]
             self.regrid(self._carries(starts))

@@ -82,12 +82,12 @@ def test_the_capacity_grid_and_list_sizes_are_not_part_of_the_run():
 
 
 def test_growth_skips_the_1024_bucket():
-    """`run._grown_capacity`: ×4 (a run) or ×2 (a batch) below 1,024 slots, but a growth
+    """`run.grown_capacity`: ×4 (a run) or ×2 (a batch) below 1,024 slots, but a growth
     that would land on 1,024 goes on to 1,280 (a colony passing 1,024 cells needs 1,280
     soon after: one compile fewer); from 1,280 on, the next bucket."""
-    from biofilm_jax.sim.run import _grown_capacity
+    from biofilm_jax.sim.run import grown_capacity
 
-    assert [_grown_capacity(c, 0, 4) for c in (64, 256, 1280, 1536)] == [256, 1280, 1536, 1792]
-    assert [_grown_capacity(c, 0, 2) for c in (64, 128, 256, 512)] == [128, 256, 512, 1280]
-    assert _grown_capacity(256, 900, 4) == 1280       # 1.25 × 900 = 1,125 > 1,024 anyway
-    assert _grown_capacity(1280, 1500, 4) == 2048     # at least 1.25 × the live cells
+    assert [grown_capacity(c, 0, 4) for c in (64, 256, 1280, 1536)] == [256, 1280, 1536, 1792]
+    assert [grown_capacity(c, 0, 2) for c in (64, 128, 256, 512)] == [128, 256, 512, 1280]
+    assert grown_capacity(256, 900, 4) == 1280       # 1.25 × 900 = 1,125 > 1,024 anyway
+    assert grown_capacity(1280, 1500, 4) == 2048     # at least 1.25 × the live cells

@@ -1,7 +1,8 @@
 """Issue 16, part 4 (slow): the same config and seed give the same frames — bit for bit
-across processes; to round-off across ``run.capacity`` and the frame interval (the
-chunk length).  Measured (configs/small.toml, 2.5 h, docs/stress.md): float32 ≤ 2e-5 μm,
-float64 ≤ 1e-9 μm, the same cells (ids) in every frame."""
+across processes and across ``run.capacity`` (the pair sums run in slot order,
+`contacts.canonical_order`, issue 11); to round-off across the frame interval (the chunk
+length: a chunk starts with a prune).  Measured (configs/small.toml, 2.5 h,
+docs/stress.md): float32 ≤ 2e-5 μm, float64 ≤ 1e-9 μm, the same cells (ids) in every frame."""
 
 import os
 import subprocess
@@ -52,6 +53,6 @@ def test_same_seed_same_frames_across_processes_capacities_and_chunks(tmp_path, 
     b = _run(tmp_path / "b.h5", d)
     assert stress.frames_equal(a, b)                            # another process: bit for bit
     cap = _run(tmp_path / "cap.h5", d, "run.capacity=512")
-    assert _max_difference(a, cap) <= TOL[dtype]                # other buffer sizes: round-off
+    assert stress.frames_equal(a, cap)                          # other buffer sizes: bit for bit
     chunk = _run(tmp_path / "chunk.h5", d, "run.frame_interval_min=5")
     assert _max_difference(a, chunk, stride_b=2) <= TOL[dtype]  # half the chunk length: round-off
