@@ -352,3 +352,21 @@ def test_prune_in_blocks_is_the_prune_of_every_candidate(dtype):
     small = prune(cand, c.r, c.n, c.l, c.alive, R, skin, 8, jnp.int32(0))  # too small: overflow, first 8 kept
     assert bool(small.overflow) and int(small.count) == 8
     np.testing.assert_array_equal(np.asarray(small.pairs), want[:, :8])
+
+
+def test_canonical_order_is_numpys_lexicographic_sort():
+    """`contacts.canonical_order` against numpy's lexsort of the same pairs (padding N last),
+    on both of its paths: one int32 key below `ONE_KEY_SORT_MAX` slots, two keys above."""
+    from biofilm_jax.sim.contacts import ONE_KEY_SORT_MAX, canonical_order
+
+    rng = np.random.default_rng(4)
+    for N in (300, ONE_KEY_SORT_MAX, ONE_KEY_SORT_MAX + 1, 10**6):
+        P, n = 4096, 3000
+        a = rng.integers(0, N - 1, n)
+        b = np.minimum(a + rng.integers(1, 40, n), N - 1)
+        pairs = np.full((2, P), N, np.int64)
+        pairs[:, rng.choice(P, n, replace=False)] = np.stack([a, b])
+        order = np.lexsort((pairs[1], pairs[0]))
+        got = np.asarray(jax.jit(canonical_order, static_argnums=1)(jnp.asarray(pairs, jnp.int32), N))
+        np.testing.assert_array_equal(got, pairs[:, order])
+        assert got.dtype == np.int32
