@@ -58,7 +58,7 @@ from .neighbors import box_positions
 from .ranks import kept_indices
 
 __all__ = ["ContactList", "centre_line_move", "empty_contacts", "segment_distances", "prune", "canonical_order", "ONE_KEY_SORT_MAX", "needs_prune",
-           "drop_dead", "compacted", "add_division_pairs", "division_pairs_batch", "candidate_distances", "PRUNE_BLOCK", "PairSource", "DensePairs", "ContactListSource", "PrunedPairs", "ListedPairs"]
+           "drop_dead", "kept_pairs", "compacted", "add_division_pairs", "division_pairs_batch", "candidate_distances", "PRUNE_BLOCK", "PairSource", "DensePairs", "ContactListSource", "PrunedPairs", "ListedPairs"]
 
 
 def centre_line_move(dr, dn, l):
@@ -158,6 +158,15 @@ def candidate_distances(r, n, l, alive, candidates, block: int = PRUNE_BLOCK):
     return jax.lax.map(one, (cand[0], cand[1])).reshape(-1)
 
 
+def kept_pairs(pairs, keep, size: int, N: int):
+    """The pairs (2, L) where ``keep`` (L,), in their order, gathered into ``size`` entries
+    padded with N (`ranks.kept_indices`), and how many were kept (may exceed ``size``)."""
+    L = pairs.shape[1]
+    where, count = kept_indices(keep, size)  # the pair of each entry, L past the last
+    out = jnp.where((where < L)[None], pairs[:, jnp.minimum(where, L - 1)], N).astype(jnp.int32)
+    return out, count
+
+
 #: Largest capacity N whose pairs sort on one int32 key i·(N + 1) + j (`canonical_order`).
 ONE_KEY_SORT_MAX = 46_339   # (N + 1)² − 1 ≤ 2³¹ − 1
 
@@ -189,11 +198,9 @@ def prune(candidates, r, n, l, alive, R, skin, size: int, n_prunes, sort: bool =
     when more pairs qualify than fit (those beyond ``size`` are not listed).  The kept
     candidates are gathered in order (`ranks.kept_indices`), not scattered.
     """
-    N, L = r.shape[0], candidates.shape[1]
+    N = r.shape[0]
     keep = candidate_distances(r, n, l, alive, candidates) < 2.0 * R + skin
-    where, count = kept_indices(keep, size)  # the candidate of each entry, L past the last
-    found = where < L
-    pairs = jnp.where(found[None], candidates[:, jnp.minimum(where, L - 1)], N).astype(jnp.int32)
+    pairs, count = kept_pairs(candidates, keep, size, N)
     if sort:
         pairs = canonical_order(pairs, N)
     return ContactList(pairs=pairs, count=jnp.minimum(count, size), r_ref=r, n_ref=n, l_ref=l,
@@ -230,10 +237,9 @@ def division_pairs_batch(size: int) -> int:
 def compacted(cl: ContactList) -> ContactList:
     """The list with its dropped entries (index N, `drop_dead`) squeezed out, the others in
     their order: the same pair sums, bit for bit (a dropped entry contributes nothing)."""
-    N, P = cl.r_ref.shape[0], cl.size
-    where, count = kept_indices(cl.pairs[0] < N, P)
-    pairs = jnp.where((where < P)[None], cl.pairs[:, jnp.minimum(where, P - 1)], N)
-    return dataclasses.replace(cl, pairs=pairs.astype(jnp.int32), count=count)
+    N = cl.r_ref.shape[0]
+    pairs, count = kept_pairs(cl.pairs, cl.pairs[0] < N, cl.size, N)
+    return dataclasses.replace(cl, pairs=pairs, count=count)
 
 
 def add_division_pairs(cl: ContactList, divided, target, before, after) -> ContactList:
