@@ -297,6 +297,12 @@ class Batch(Run):
             out = jax.tree.map(jnp.asarray, multihost_utils.process_allgather(out, tiled=True))
         return out
 
+    def drop_programs(self) -> None:
+        """`Run.drop_programs` for the batch's programs (`run_chunk_batch`, and `run_chunk`
+        of a one-member batch)."""
+        run_chunk_batch.clear_cache()
+        super().drop_programs()
+
     def advance(self, carries: list, n_steps: int, active=None) -> list:
         """The members' carries n_steps later (``active``: the indices that advance,
         default all that have not failed; the others are returned unchanged, but for

@@ -165,6 +165,9 @@ class Run:
 
     #: Capacity growth factor below 1,024 slots (`grown_capacity`; 1,024 itself is skipped).
     small_growth = 4
+    #: From this many cell slots on, growing a buffer drops the chunk programs compiled
+    #: before it (`drop_programs`).
+    drop_programs_from = 10_000
 
     def __init__(self, cfg, dtype=None, key=None):
         self.cfg = cfg
@@ -364,7 +367,26 @@ class Run:
             self.allocate(self._carries(starts))
         else:  # Status.CONTACT_LIST: ×1.5 (4, 6, 9, …): the pair terms run over every entry
             self.contacts_per_slot = math.ceil(1.5 * self.contacts_per_slot)
+        if starts[0].cells.capacity >= self.drop_programs_from:
+            self.drop_programs()
         return starts
+
+    def drop_programs(self) -> None:
+        """Forget the chunk programs compiled so far in this process (jit's cache of
+        `colony.run_chunk`), and hand their memory back (`hostmem`).
+
+        Buffers only grow, so after a growth the run never calls the programs of the
+        smaller buffers again, but jit keeps each one: ~60–85 MB of resident memory per
+        program on XLA:CPU, whatever its capacity (measured from 1,024 to 40,960 slots).  A
+        colony grown to 10⁵ cells compiles ~20 of them, which was most of its memory beyond
+        the cells' own.  Called by `grow_buffers` from `drop_programs_from` slots on, where
+        a program is a few seconds of a growth's hours; below that, a program is worth
+        keeping for the next run in the same process (a test, a notebook cell).  Other runs
+        in the process that need a dropped program get it back from the persistent
+        compilation cache, or compile it again."""
+        run_chunk.clear_cache()
+        self._programs.clear()
+        release_free_memory()
 
     def check(self, start, new, n_steps: int):
         """Raise the typed error of the chunk's first failure bit, if any."""

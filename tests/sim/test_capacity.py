@@ -91,3 +91,34 @@ def test_growth_skips_the_1024_bucket():
     assert [grown_capacity(c, 0, 2) for c in (64, 128, 256, 512)] == [128, 256, 512, 1280]
     assert grown_capacity(256, 900, 4) == 1280       # 1.25 × 900 = 1,125 > 1,024 anyway
     assert grown_capacity(1280, 1500, 4) == 2048     # at least 1.25 × the live cells
+
+
+def test_a_growth_from_drop_programs_from_forgets_the_smaller_programs(monkeypatch):
+    """`Run.drop_programs`: a run that grows its capacity from 8 slots (to 64) with
+    `drop_programs_from` set to 16 drops jit's chunk programs at each growth, so that only
+    the last capacity's program is held at the end (each held program is ~60–85 MB of resident memory on XLA:CPU), and
+    its cells are bit for bit those of the same run that keeps every program (the program
+    of a signature is the same whether compiled once or twice)."""
+    import numpy as np
+
+    from biofilm_jax.config import load_config
+    from biofilm_jax.sim import run as run_module
+    from biofilm_jax.sim.colony import run_chunk
+
+    cfg = load_config("configs/small.toml", ["run.t_end_h=2.5", "run.capacity=8"])
+    drops = []
+    original = run_module.Run.drop_programs
+
+    def spy(self):
+        drops.append(self.cfg.run.capacity)
+        original(self)
+
+    monkeypatch.setattr(run_module.Run, "drop_programs", spy)
+    kept = run_module.simulate(cfg, None, progress=False)
+    assert kept.summary["capacity"] >= 32 and drops == []   # default threshold: nothing dropped
+    monkeypatch.setattr(run_module.Run, "drop_programs_from", 16)
+    dropped = run_module.simulate(cfg, None, progress=False)
+    assert dropped.summary["capacity"] == kept.summary["capacity"] and len(drops) >= 1
+    assert run_chunk._cache_size() == 1                      # the last capacity's program alone
+    for k in ("r", "n", "l", "id", "parent", "t_birth"):
+        np.testing.assert_array_equal(dropped.cells[k], kept.cells[k])
