@@ -314,13 +314,24 @@ class Run:
     def advance(self, carry, n_steps: int):
         """The carry n_steps later, every buffer grown as needed (nothing dropped), the
         failures raised (`check`).  Keeps the jax-md list for the next chunk."""
+        return self.finish(self.launch(carry, n_steps))
+
+    def launch(self, carry, n_steps: int):
+        """Start the chunk of `advance` and return without waiting for it (jax dispatches
+        it asynchronously: the host is free until `finish`)."""
         start = self.chunk_start(carry)
+        return start, n_steps, self.chunk(start, n_steps)
+
+    def finish(self, launched):
+        """`advance`'s carry from what `launch` started: waits for the chunk, grows the
+        buffers it overflowed and redoes it, raises its failures."""
+        start, n_steps, (new, ps) = launched
         while True:
-            new, ps = self.chunk(start, n_steps)
             status = Status(int(new.status))
             if status & Status.NON_FINITE or not status & Status.BUFFERS:
                 break  # (a blown-up state is reported, not given bigger buffers)
             start = self._grow(start, new, ps, status)
+            new, ps = self.chunk(start, n_steps)
         self.check(start, new, n_steps)
         self.nbrs = ps.nbrs
         self.n_prunes = ps.contacts.n_prunes  # (device scalar: re-prunes in the chunk, for benchmarks)
@@ -621,22 +632,40 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
     cells = checkpoint.cells_dict(carry.cells)
     bar = _Progress(cfg, frame0 * run.frame_dt, float(carry.t), progress)
     failing = True
+
+    def emit(carry, cells, frame):  # a frame (and checkpoint) into the file, and the progress bar
+        if writer:
+            every = cfg.run.checkpoint_every
+            write_chunk(writer, carry, cells, run, (frame + 1 - frame0) % every == 0 or frame + 1 == run.n_frames)
+        bar.show(carry, cells)
+
+    # Each frame is written while the device runs the next chunk (`Run.launch`, then
+    # `Run.finish`): the same frames in the same order, the host's writing off the step's
+    # critical path.  The pending frame is written before anything else can stop the run
+    # (a failed chunk, Ctrl-C during a compile), so no frame is lost.
+    pending = None
     try:
         for written, frame in enumerate(range(frame0, run.n_frames), start=1):
             k = run.steps_left(carry)
             if k <= 0:
                 break
             capacity = carry.cells.capacity
-            carry = run.advance(carry, k)
+            try:
+                launched = run.launch(carry, k)
+            finally:
+                if pending is not None:
+                    emit(*pending)
+                    pending = None
+            carry = run.finish(launched)
             if carry.cells.capacity != capacity:
                 run.compile_ahead(carry)
             cells = run.frame_cells(carry)  # (regridded first if outgrown: the checkpoint holds the new grid)
-            if writer:
-                every = cfg.run.checkpoint_every
-                write_chunk(writer, carry, cells, run, (frame + 1 - frame0) % every == 0 or frame + 1 == run.n_frames)
-            bar.show(carry, cells)
+            pending = (carry, cells, frame)
             if stop_after_frames is not None and written >= stop_after_frames:
                 break
+        if pending is not None:
+            emit(*pending)
+            pending = None
         failing = False
     finally:
         bar.close()
