@@ -352,3 +352,29 @@ def test_resume_after_a_regrid_is_bit_for_bit(tmp_path, monkeypatch):
         fa, fb = a.frame(k), b.frame(k)
         assert np.array_equal(fa["id"], fb["id"])
         assert np.array_equal(fa["r"], fb["r"]) and np.array_equal(fa["n"], fb["n"])
+
+
+@pytest.mark.parametrize("where", ["launch", "finish"])
+def test_a_failing_chunk_loses_no_frame_written_while_it_runs(tmp_path, monkeypatch, where):
+    """`simulate` writes each frame while the device runs the next chunk (`Run.launch`,
+    `Run.finish`).  When the 4th chunk fails — in its launch (a compile interrupted by
+    Ctrl-C) or when it is finished (a failed check) — the file still holds the founders'
+    frame and the three frames of the chunks before it, written in order, and the error is
+    the chunk's own."""
+    cfg = cfg_for(t_end_h=1.0, frame_interval_min=5, capacity=16)
+    calls = []
+    original = getattr(Run, where)
+
+    def failing(self, *args):
+        calls.append(1)
+        if len(calls) == 4:
+            raise KeyboardInterrupt if where == "launch" else StepTooLargeError("chunk 4 failed")
+        return original(self, *args)
+
+    monkeypatch.setattr(Run, where, failing)
+    path = tmp_path / "cut.h5"
+    with pytest.raises(KeyboardInterrupt if where == "launch" else StepTooLargeError):
+        simulate(cfg, path, progress=False)
+    rf = RunFile(path)
+    assert rf.n_frames == 1 + 3
+    np.testing.assert_allclose(rf.times, [0.0, 300.0, 600.0, 900.0])
