@@ -167,7 +167,7 @@ class Run:
     small_growth = 4
     #: From this many cell slots on, growing a buffer drops the chunk programs compiled
     #: before it (`drop_programs`).
-    drop_programs_from = 10_000
+    drop_programs_from = 2048
 
     def __init__(self, cfg, dtype=None, key=None):
         self.cfg = cfg
@@ -389,12 +389,14 @@ class Run:
         Buffers only grow, so after a growth the run never calls the programs of the
         smaller buffers again, but jit keeps each one: ~60–85 MB of resident memory per
         program on XLA:CPU, whatever its capacity (measured from 1,024 to 40,960 slots).  A
-        colony grown to 10⁵ cells compiles ~20 of them, which was most of its memory beyond
-        the cells' own.  Called by `grow_buffers` from `drop_programs_from` slots on, where
-        a program is a few seconds of a growth's hours; below that, a program is worth
-        keeping for the next run in the same process (a test, a notebook cell).  Other runs
-        in the process that need a dropped program get it back from the persistent
-        compilation cache, or compile it again."""
+        colony grown to 10⁵ cells compiles ~20 of them.  Called by `grow_buffers` from
+        `drop_programs_from` slots on (a colony of ~1,600 cells and more, whose growth takes
+        minutes): a colony grown to 2·10⁴ cells peaked at 1,464 MB keeping every program,
+        at 1,177 MB dropping them from 10,000 slots on and at 1,088 MB from 2,048 on
+        (docs/performance.md).  Below that, a program is worth keeping for the next run in
+        the same process (a test, a notebook cell: the default run's two programs).  Other
+        runs in the process that need a dropped program get it back from the persistent
+        compilation cache (~2.5 s), or compile it again."""
         run_chunk.clear_cache()
         self._programs.clear()
         release_free_memory()
