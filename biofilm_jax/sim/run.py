@@ -384,19 +384,11 @@ class Run:
 
     def drop_programs(self) -> None:
         """Forget the chunk programs compiled so far in this process (jit's cache of
-        `colony.run_chunk`), and hand their memory back (`hostmem`).
-
-        Buffers only grow, so after a growth the run never calls the programs of the
-        smaller buffers again, but jit keeps each one: ~60–85 MB of resident memory per
-        program on XLA:CPU, whatever its capacity (measured from 1,024 to 40,960 slots).  A
-        colony grown to 10⁵ cells compiles ~20 of them.  Called by `grow_buffers` from
-        `drop_programs_from` slots on (a colony of ~1,600 cells and more, whose growth takes
-        minutes): a colony grown to 2·10⁴ cells peaked at 1,464 MB keeping every program,
-        at 1,177 MB dropping them from 10,000 slots on and at 1,088 MB from 2,048 on
-        (docs/performance.md).  Below that, a program is worth keeping for the next run in
-        the same process (a test, a notebook cell: the default run's two programs).  Other
-        runs in the process that need a dropped program get it back from the persistent
-        compilation cache (~2.5 s), or compile it again."""
+        `colony.run_chunk`) and hand their memory back (`hostmem`): ~60–85 MB each on
+        XLA:CPU, and a growth never calls a smaller buffer's program again.  Called by
+        `grow_buffers` from `drop_programs_from` slots on (a growth of minutes; below, the
+        programs serve the next run in the process); a run that needs a dropped one gets it
+        from the persistent cache or compiles it again (docs/performance.md, tenth session)."""
         run_chunk.clear_cache()
         self._programs.clear()
         release_free_memory()

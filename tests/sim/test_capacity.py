@@ -6,6 +6,8 @@ keep every capacity within 25 % of the next one, at four compiles per doubling;
 checked here: the arithmetic of the rule, by hand.
 """
 
+import pytest
+
 from biofilm_jax.sim.run import CAPACITY_STEPS, capacity_at_least
 
 
@@ -93,6 +95,28 @@ def test_growth_skips_the_1024_bucket():
     assert grown_capacity(1280, 1500, 4) == 2048     # at least 1.25 × the live cells
 
 
+def test_a_growth_from_drop_programs_from_clears_the_chunk_programs(monkeypatch):
+    """`Run.grow_buffers` calls `Run.drop_programs` at a growth to `drop_programs_from`
+    slots or more, and only then: a growth 8 → 64 slots under the default threshold (2,048)
+    keeps jit's 8-slot chunk program; with the threshold at 16, the next growth (64 → 256)
+    leaves no chunk program in jit's cache."""
+    from biofilm_jax.config import load_config
+    from biofilm_jax.errors import Status
+    from biofilm_jax.sim.colony import run_chunk
+    from biofilm_jax.sim.run import Run
+
+    run = Run(load_config("configs/small.toml", ["run.capacity=8"]))
+    start = run.chunk_start(run.founders())
+    new, ps = run.chunk(start, 1)   # compiles (or finds) the 8-slot program
+    assert run_chunk._cache_size() >= 1
+    grown = run.grow_buffers([start], [new.events], ps.nbrs, Status.CELL_SLOTS)[0]
+    assert grown.cells.capacity == 64 and run_chunk._cache_size() >= 1
+    monkeypatch.setattr(Run, "drop_programs_from", 16)
+    grown = run.grow_buffers([grown], [new.events], ps.nbrs, Status.CELL_SLOTS)[0]
+    assert grown.cells.capacity == 256 and run_chunk._cache_size() == 0
+
+
+@pytest.mark.slow
 def test_a_growth_from_drop_programs_from_forgets_the_smaller_programs(monkeypatch):
     """`Run.drop_programs`: a run that grows its capacity from 8 slots (to 64) with
     `drop_programs_from` set to 16 drops jit's chunk programs at each growth, so that only
