@@ -627,7 +627,11 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
     bar = _Progress(cfg, frame0 * run.frame_dt, float(carry.t), progress)
     failing = True
 
-    def emit(carry, cells, frame):  # a frame (and checkpoint) into the file, and the progress bar
+    def emit():  # the pending frame (and checkpoint) into the file, and the progress bar
+        nonlocal pending
+        if pending is None:
+            return
+        (carry, cells, frame), pending = pending, None
         if writer:
             every = cfg.run.checkpoint_every
             write_chunk(writer, carry, cells, run, (frame + 1 - frame0) % every == 0 or frame + 1 == run.n_frames)
@@ -647,9 +651,7 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
             try:
                 launched = run.launch(carry, k)
             finally:
-                if pending is not None:
-                    emit(*pending)
-                    pending = None
+                emit()
             carry = run.finish(launched)
             if carry.cells.capacity != capacity:
                 run.compile_ahead(carry)
@@ -657,9 +659,7 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
             pending = (carry, cells, frame)
             if stop_after_frames is not None and written >= stop_after_frames:
                 break
-        if pending is not None:
-            emit(*pending)
-            pending = None
+        emit()
         failing = False
     finally:
         bar.close()

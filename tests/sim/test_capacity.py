@@ -134,7 +134,7 @@ def test_a_growth_from_drop_programs_from_forgets_the_smaller_programs(monkeypat
     original = run_module.Run.drop_programs
 
     def spy(self):
-        drops.append(self.cfg.run.capacity)
+        drops.append(self)
         original(self)
 
     monkeypatch.setattr(run_module.Run, "drop_programs", spy)
