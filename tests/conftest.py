@@ -7,7 +7,22 @@ exercise honest single-precision arithmetic.
 
 import os
 
-import jax
+# Compile flags of the test processes (and of the subprocesses and notebook kernels they
+# start, which inherit the environment): XLA:CPU's loop emitters instead of its fusion
+# emitters.  The suite is mostly compiles (several hundred programs of small colonies),
+# and these compile ~25 % faster; the programs run slower (~30 % at 1,000 cells), which
+# the tests' short runs barely feel.  A user's run compiles with XLA's defaults.  The
+# same HLO through the other code generator differs at round-off only:
+# tests/test_xla_flags.py checks a run against one under XLA's defaults.  (LLVM at -O1,
+# --xla_backend_optimization_level=1, would save ~15 % more, but its round-off differs
+# between programs that are otherwise bit for bit equal — the contact-list and all-pairs
+# runs of tests/sim/test_contacts.py — and the adaptive scheme's accept/reject then took
+# other substeps.)  BIOFILM_JAX_TEST_XLA=default runs the suite with XLA's defaults.
+TEST_XLA_FLAGS = "--xla_cpu_use_fusion_emitters=false"
+if os.environ.get("BIOFILM_JAX_TEST_XLA", "") != "default" and TEST_XLA_FLAGS not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {TEST_XLA_FLAGS}".strip()
+
+import jax  # noqa: E402  (after XLA_FLAGS: read when jax's backend starts)
 import numpy as np
 import pytest
 

@@ -146,8 +146,9 @@ def test_four_host_devices_give_the_one_device_results(batch_run, tmp_path):
                  for k in range(3) for f in ("id", "r", "n")}})
     """)
     dump = tmp_path / "hlo"
-    env = dict(os.environ, JAX_ENABLE_X64="1", XLA_FLAGS="--xla_force_host_platform_device_count=4 "
-               f"--xla_dump_to={dump} --xla_dump_hlo_as_text --xla_dump_hlo_pass_re=^$")
+    env = dict(os.environ, JAX_ENABLE_X64="1", XLA_FLAGS=f"{os.environ.get('XLA_FLAGS', '')} "  # (the suite's, conftest)
+               f"--xla_force_host_platform_device_count=4 --xla_dump_to={dump} --xla_dump_hlo_as_text "
+               "--xla_dump_hlo_pass_re=^$")
     subprocess.run([sys.executable, "-c", script], check=True, env=env, timeout=600)
     # No program of the batch holds a collective: XLA:CPU aborts the process when one device
     # is 40 s late to a rendezvous, and the members' reads after each chunk (`batch.member`)
@@ -190,7 +191,8 @@ def test_two_processes_give_the_one_device_results(batch_run, tmp_path):
     with socket.socket() as s:
         s.bind(("localhost", 0))
         port = s.getsockname()[1]
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_ENABLE_X64="1")
+    env = dict(os.environ, XLA_FLAGS=f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2",
+               JAX_ENABLE_X64="1")
     procs = [subprocess.Popen([sys.executable, "-c", script, str(i), str(port)], env=env) for i in (0, 1)]
     assert [p.wait(timeout=900) for p in procs] == [0, 0]
     _, res, _ = batch_run

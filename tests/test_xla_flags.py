@@ -1,0 +1,55 @@
+"""The suite's compile flags do not change the physics (conftest.TEST_XLA_FLAGS).
+
+The tests compile with XLA:CPU's loop emitters, which cuts a quarter of the
+suite's compile time (most of its wall time); users' runs compile with XLA's defaults.
+The two are the same HLO lowered by two code generators, so they may differ in the
+order and contraction (FMA) of floating-point operations, i.e. at round-off, and in
+nothing else.  This test holds them to that: one small colony run (float64, quasi-3D,
+a few generations with contacts, removals allowed, capacity and buffers grown mid-run)
+here, under the test flags, and again in a subprocess under XLA's defaults — the same
+cells (ids, parents) and positions, orientations and lengths equal to 1e-9 μm (the
+float64 round-off of a 2.5-h run of a few cells is ~1e-12; chaos has no time to grow it:
+the tilting onset is at ~3 h).
+"""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+
+from biofilm_jax.config import parse_config
+from biofilm_jax.sim.run import simulate
+
+from conftest import TEST_XLA_FLAGS
+
+RUN = {"model": {"mode": "quasi3d"},
+       "run": {"t_end_h": 2.5, "dt_s": 2.0, "frame_interval_min": 30, "dtype": "float64", "capacity": 4, "seed": 0}}
+
+
+def by_id(cells):
+    o = np.argsort(cells["id"])
+    return {k: np.asarray(v)[o] for k, v in cells.items()}
+
+
+def test_the_test_flags_change_results_at_round_off_only(tmp_path):
+    flags = os.environ.get("XLA_FLAGS", "")
+    assert os.environ.get("BIOFILM_JAX_TEST_XLA") == "default" or TEST_XLA_FLAGS in flags  # the suite runs with them
+    here = by_id(simulate(parse_config(RUN), progress=False).cells)
+    script = textwrap.dedent(f"""
+        import sys, numpy as np, jax
+        jax.config.update("jax_enable_x64", True)
+        from biofilm_jax.config import parse_config
+        from biofilm_jax.sim.run import simulate
+        cells = simulate(parse_config({RUN!r}), progress=False).cells
+        np.savez(sys.argv[1], **cells)
+    """)
+    out = tmp_path / "defaults.npz"
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}  # XLA's defaults
+    subprocess.run([sys.executable, "-c", script, str(out)], check=True, env=env, timeout=600)
+    there = by_id(dict(np.load(out)))
+    assert len(here["id"]) >= 8  # a few generations, with contacts
+    assert np.array_equal(here["id"], there["id"]) and np.array_equal(here["parent"], there["parent"])
+    for k in ("r", "n", "l", "t_birth"):
+        np.testing.assert_allclose(here[k], there[k], rtol=0, atol=1e-9, err_msg=k)
