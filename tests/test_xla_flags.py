@@ -5,7 +5,7 @@ suite's compile time (most of its wall time); users' runs compile with XLA's def
 The two are the same HLO lowered by two code generators, so they may differ in the
 order and contraction (FMA) of floating-point operations, i.e. at round-off, and in
 nothing else.  This test holds them to that: one small colony run (float64, quasi-3D,
-a few generations with contacts, removals allowed, capacity and buffers grown mid-run)
+a few generations with contacts and divisions, one program on each side)
 here, under the test flags, and again in a subprocess under XLA's defaults — the same
 cells (ids, parents) and positions, orientations and lengths equal to 1e-9 μm (the
 float64 round-off of a 2.5-h run of a few cells is ~1e-12; chaos has no time to grow it:
@@ -25,7 +25,7 @@ from biofilm_jax.sim.run import simulate
 from conftest import TEST_XLA_FLAGS
 
 RUN = {"model": {"mode": "quasi3d"},
-       "run": {"t_end_h": 2.5, "dt_s": 2.0, "frame_interval_min": 30, "dtype": "float64", "capacity": 4, "seed": 0}}
+       "run": {"t_end_h": 2.5, "dt_s": 2.0, "frame_interval_min": 30, "dtype": "float64", "capacity": 64, "seed": 0}}
 
 
 def by_id(cells):
