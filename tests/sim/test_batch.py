@@ -111,9 +111,12 @@ def test_interrupted_sweep_resumes_to_the_same_frames(batch_run, tmp_path):
 def test_a_failing_member_is_reported_and_the_others_finish(batch_run):
     """A NaN planted in member 1's founder: member 1 stops with the single run's error
     (naming the quantity, the cell and the time); members 0 and 2 reach the end with the
-    cells of their clean runs."""
+    cells of their clean runs.  The three are vmapped together (as in `batch_run`, whose
+    programs this reuses): the case where members share a program's skip conditions
+    (`loops.any_member`) and could feel each other; one member at a time (the CPU's
+    default width) is the sharded test's case."""
     _, res, _ = batch_run
-    b = Batch([m.cfg for m in members()], ["a", "b", "c"])
+    b = Batch([m.cfg for m in members()], ["a", "b", "c"], vector_width=3)  # vmapped together, as batch_run
     carries = b.founders()
     c1 = carries[1].cells
     carries[1] = dataclasses.replace(carries[1], cells=c1.replace(r=c1.r.at[0, 0].set(jnp.nan)))
