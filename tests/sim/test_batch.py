@@ -113,8 +113,9 @@ def test_a_failing_member_is_reported_and_the_others_finish(batch_run):
     (naming the quantity, the cell and the time); members 0 and 2 reach the end with the
     cells of their clean runs.  The three are vmapped together (as in `batch_run`, whose
     programs this reuses): the case where members share a program's skip conditions
-    (`loops.any_member`) and could feel each other; one member at a time (the CPU's
-    default width) is the sharded test's case."""
+    (`loops.any_member`) and could feel each other.  One member at a time (the CPU's
+    default width, `lax.map`) shares nothing between members; that path runs in the
+    four-device test and the sweep command's, without a failure."""
     _, res, _ = batch_run
     b = Batch([m.cfg for m in members()], ["a", "b", "c"], vector_width=3)  # vmapped together, as batch_run
     carries = b.founders()
