@@ -52,6 +52,13 @@ def params64():
     return default_params("full3d", dtype=jnp.float64)
 
 
+def by_id(cells):
+    """A run's cells (a dict of per-cell arrays) sorted by cell id: two runs' cells compared
+    row by row, whatever slots they occupy."""
+    o = np.argsort(cells["id"])
+    return {k: np.asarray(v)[o] for k, v in cells.items()}
+
+
 def rtol_for(dtype, loose=False):
     """Relative tolerance for comparisons with an exact value in this dtype."""
     if jnp.dtype(dtype) == jnp.float64:

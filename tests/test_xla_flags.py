@@ -23,15 +23,10 @@ import pytest
 from biofilm_jax.config import parse_config
 from biofilm_jax.sim.run import simulate
 
-from conftest import TEST_XLA_FLAGS
+from conftest import TEST_XLA_FLAGS, by_id
 
 RUN = {"model": {"mode": "quasi3d"},
        "run": {"t_end_h": 2.5, "dt_s": 2.0, "frame_interval_min": 30, "dtype": "float64", "capacity": 64, "seed": 0}}
-
-
-def by_id(cells):
-    o = np.argsort(cells["id"])
-    return {k: np.asarray(v)[o] for k, v in cells.items()}
 
 
 def test_the_test_flags_change_results_at_round_off_only(tmp_path):

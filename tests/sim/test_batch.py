@@ -28,6 +28,7 @@ from biofilm_jax.io import RunFile
 from biofilm_jax.sim.batch import Batch
 from biofilm_jax.sim.run import resume, simulate
 from biofilm_jax.sim.sweep import Member, parse_grid, simulate_batch, sweep_members
+from conftest import by_id
 
 RUN = {"t_end_h": 2.0, "dt_s": 2.0, "frame_interval_min": 10, "dtype": "float64", "capacity": 4}
 MEMBERS = [({}, 0), ({"l0_um": 1.5}, 1), ({"delta0_over_R": 0.06}, 2)]
@@ -39,11 +40,6 @@ def cfg_of(params, seed, **run):
 
 def members(**run):
     return [Member(f"m{k}", {}, seed, [], cfg_of(p, seed, **run)) for k, (p, seed) in enumerate(MEMBERS)]
-
-
-def by_id(cells):
-    o = np.argsort(cells["id"])
-    return {k: np.asarray(v)[o] for k, v in cells.items()}
 
 
 @pytest.fixture(scope="module")
@@ -141,7 +137,7 @@ def test_four_host_devices_give_the_one_device_results(batch_run, tmp_path):
     cells of the one-device batch (vmapped)."""
     script = textwrap.dedent(f"""
         import sys, numpy as np, jax
-        sys.path.insert(0, {os.path.dirname(__file__)!r})
+        sys.path[:0] = [{os.path.dirname(__file__)!r}, {os.path.dirname(os.path.dirname(__file__))!r}]  # test_batch, conftest
         assert len(jax.devices()) == 4, jax.devices()
         from test_batch import members
         from biofilm_jax.sim.sweep import simulate_batch
@@ -183,7 +179,7 @@ def test_two_processes_give_the_one_device_results(batch_run, tmp_path):
         pid, port = int(sys.argv[1]), sys.argv[2]
         jax.distributed.initialize(coordinator_address=f"localhost:{{port}}", num_processes=2, process_id=pid)
         assert len(jax.devices()) == 4 and len(jax.local_devices()) == 2
-        sys.path.insert(0, {os.path.dirname(__file__)!r})
+        sys.path[:0] = [{os.path.dirname(__file__)!r}, {os.path.dirname(os.path.dirname(__file__))!r}]  # test_batch, conftest
         from test_batch import members
         from biofilm_jax.sim.sweep import simulate_batch
         res = simulate_batch(members(), None, progress=False)
