@@ -41,6 +41,9 @@ __all__ = [
     "pair_energy_cols",
     "gather_pairs",
     "gather_pair_cols",
+    "prepared_rows",
+    "gather_prepared",
+    "row_args",
     "all_pairs",
     "pair_energies",
     "pair_closest",
@@ -132,21 +135,40 @@ def gather_pairs(r, n, l, alive, pairs):
 def gather_pair_cols(r, n, l, alive, pairs):
     """`gather_pairs` with the vectors as triples of (M,) columns (`vec`): the state
     packed as (N, 6) rows [r, n], one row gather per end (one row scatter each in
-    ``jax.grad``), then sliced into columns."""
-    N = r.shape[0]
+    ``jax.grad``), then sliced into columns (`prepared_rows`, `gather_prepared`)."""
+    valid, ij, (a, b), (la, lb) = gather_prepared(prepared_rows(r, n, l, alive), pairs)
+    return valid, ij, row_args(a, la, b, lb)
+
+
+def prepared_rows(r, n, l, alive):
+    """The per-cell part of `gather_pair_cols`: (rows, l, ok, finite) with rows (N, 6) =
+    [r, n] (safe values in non-finite rows), l (N,) (0 where not finite), ok (N,) bool =
+    alive and finite, finite (N,) bool."""
+    rows = jnp.concatenate([r, n], -1)
+    finite = jnp.all(jnp.isfinite(rows), -1) & jnp.isfinite(l)
+    ok = alive & finite
+    rows = jnp.where(finite[:, None], rows, jnp.asarray([0.0, 0.0, 0.0, 1.0, 1.0, 1.0], r.dtype))
+    l = jnp.where(finite, l, 0.0)
+    return rows, l, ok, finite
+
+
+def gather_prepared(prep, pairs):
+    """The per-pair part of `gather_pair_cols`, from `prepared_rows`: (valid (M,), (i, j)
+    clamped to [0, N), (a, b) the two ends' (M, 6) rows, (l_i, l_j) (M,))."""
+    rows, l, ok, _ = prep
+    N = rows.shape[0]
     i, j = pairs[0], pairs[1]
     valid = (i < N) & (j < N) & (i != j)
     ic = jnp.minimum(i, N - 1)
     jc = jnp.minimum(j, N - 1)
-    rows = jnp.concatenate([r, n], -1)
-    finite = jnp.all(jnp.isfinite(rows), -1) & jnp.isfinite(l)
-    ok = alive & finite
     valid = valid & ok[ic] & ok[jc]
-    rows = jnp.where(finite[:, None], rows, jnp.asarray([0.0, 0.0, 0.0, 1.0, 1.0, 1.0], r.dtype))
-    l = jnp.where(finite, l, 0.0)
-    a, b = rows[ic], rows[jc]
-    return valid, (ic, jc), ((a[:, 0], a[:, 1], a[:, 2]), (a[:, 3], a[:, 4], a[:, 5]), l[ic],
-                             (b[:, 0], b[:, 1], b[:, 2]), (b[:, 3], b[:, 4], b[:, 5]), l[jc])
+    return valid, (ic, jc), (rows[ic], rows[jc]), (l[ic], l[jc])
+
+
+def row_args(a, la, b, lb):
+    """(r_i, n_i, l_i, r_j, n_j, l_j) as triples of columns, from the ends' (M, 6) rows."""
+    return ((a[:, 0], a[:, 1], a[:, 2]), (a[:, 3], a[:, 4], a[:, 5]), la,
+            (b[:, 0], b[:, 1], b[:, 2]), (b[:, 3], b[:, 4], b[:, 5]), lb)
 
 
 def pair_closest(r, n, l, alive, pairs):

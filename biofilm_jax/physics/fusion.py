@@ -18,13 +18,21 @@ but XLA contracts multiply–adds into FMAs per fusion, so moving a fusion's edg
 changes results by round-off (≈1e-15 relative in float64 on the surface Hessian).
 If a later XLA learns to simplify the reduction away, results stay the same and only
 the duplication comes back.
+
+Under XLA:CPU's default (fusion) emitters a consumer fusion may take the reduction in
+too: the quadrature of `surface.area_moments`, behind a `boundary`, was computed again
+for each of the nine entries of a cell's (3, 3) friction (`mobility`), 0.13 ms of
+1,280 cells' friction against 0.05.  `materialize` is the stronger boundary: a
+scatter-add of the value into zeros at its own indices, which XLA:CPU never fuses
+into a consumer.  It too is exact (0 + x) and its derivative the identity (a
+scatter-add is linear); it costs a serial pass over the value's rows.
 """
 
 from __future__ import annotations
 
 import jax.numpy as jnp
 
-__all__ = ["boundary"]
+__all__ = ["boundary", "materialize"]
 
 
 def boundary(*xs):
@@ -32,3 +40,10 @@ def boundary(*xs):
     of arrays equal to the inputs (x + 0: exact, but for −0 and subnormals; see the
     module docstring)."""
     return tuple(jnp.sum(jnp.stack([x, jnp.zeros_like(x)], -1), -1) for x in xs)
+
+
+def materialize(x):
+    """``x`` (shape (N, ...), any dtype) computed once into memory, even where a consumer
+    fusion would take in a `boundary`: 0 + x row by row by a scatter-add (module
+    docstring).  Exact but for −0 (→ +0)."""
+    return jnp.zeros_like(x).at[jnp.arange(x.shape[0])].add(x)

@@ -28,6 +28,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from .fusion import materialize
 from .safe import safe_div, safe_sqrt
 from .surface import area_moments
 
@@ -50,7 +51,9 @@ def friction_coefficients(r, n, l, params):
         [params.eta0 * l, jnp.zeros_like(l), params.eta0 * l**3 / 12.0], axis=-1
     )  # (N, 3) over j
     surf = (params.eta1 / params.R) * area_moments(r, n, l, params.R)  # (N, 3)
-    inplane = amb + surf
+    # computed once (`fusion.materialize`): else XLA:CPU evaluates the area moments' quadrature
+    # again in each of the stack's six in-plane entries (2.5× the time)
+    inplane = materialize(amb + surf)
     return jnp.stack([inplane, inplane, amb], axis=-2)  # (N, c, j)
 
 

@@ -42,7 +42,8 @@ from .surface import surface_energy
 from .vec import dot
 
 __all__ = ["surface_hessian_zn", "surface_forces_and_hessian", "surface_forces_and_raw_hessian", "contact_gn_weights", "contact_gn_blocks", "contact_gn_sums",
-           "contact_kink_sums", "kink_weights", "packed_stiffness", "psd_2x2"]
+           "contact_kink_sums", "kink_weights", "packed_stiffness", "psd_2x2",
+           "gn_entry_weights", "gn_moments", "kink_order", "kink_entry_weights", "kink_outer_products"]
 
 #: sin² of the angle between two cells beyond which no kink stiffness is added (30°).
 KINK_WINDOW_SIN2 = 0.25
@@ -130,15 +131,33 @@ def surface_forces_and_raw_hessian(r, n, l, params):
 def contact_gn_weights(r, n, l, alive, params, pairs, closest):
     """Per pair: ends (i, j) (M,), φ''(δ) of S6 (M,) pN/μm (0 if masked or apart),
     unit separation ê (a triple of (M,) columns, `vec`), arc positions s_i, s_j (M,) μm."""
-    valid, (ic, jc), (ri, ni, li, rj, nj, lj) = gather_pair_cols(r, n, l, alive, pairs)
-    d, si, sj = closest_separation_cols(ri, ni, li, rj, nj, lj, closest)
+    valid, (ic, jc), args = gather_pair_cols(r, n, l, alive, pairs)
+    return (ic, jc) + gn_entry_weights(valid, args, params, closest)
+
+
+def gn_entry_weights(valid, args, params, closest):
+    """The per-pair part of `contact_gn_weights`, on gathered pairs (`energy.gather_pair_cols`):
+    (w, ê, s_i, s_j)."""
+    d, si, sj = closest_separation_cols(*args, closest)
     # floored, not masked: D only sets the step's stability, and ê of a d = 0 pair is moot
     dist = jnp.sqrt(jnp.maximum(dot(d, d), 1e-30))
     e = tuple(dc / dist for dc in d)
     delta = 2.0 * params.R - dist
     w = 3.75 * params.E0 * jnp.sqrt(params.R) * safe_sqrt(delta)  # φ''(δ), 0 if apart
     w = jnp.where(valid, w, 0.0)
-    return ic, jc, w, e, si, sj
+    return w, e, si, sj
+
+
+def gn_moments(w, e, si, sj):
+    """Each pair's terms of `contact_gn_sums` at its two ends: (M, 3, 6) for i and for j,
+    φ''(δ) s^k êêᵀ (k = 0, 1, 2; packed symmetric entries)."""
+    ee = jnp.stack([e[a] * e[b] for a, b in _SYM], -1)  # (M, 6)
+    wee = w[:, None] * ee
+
+    def moments(s):
+        return jnp.stack([wee, s[:, None] * wee, (s * s)[:, None] * wee], 1)  # (M, 3, 6)
+
+    return moments(si), moments(sj)
 
 
 def contact_gn_blocks(r, n, l, alive, params, pairs, closest=None, kink=False):
@@ -205,19 +224,13 @@ def contact_gn_sums(r, n, l, alive, params, pairs, closest=None, kink=False):
     """
     N = r.shape[0]
     ic, jc, w, e, si, sj = contact_gn_weights(r, n, l, alive, params, pairs, closest)
-    ee = jnp.stack([e[a] * e[b] for a, b in _SYM], -1)  # (M, 6)
-    wee = w[:, None] * ee
-
-    def moments(s):
-        return jnp.stack([wee, s[:, None] * wee, (s * s)[:, None] * wee], 1)  # (M, 3, 6)
-
+    mi, mj = gn_moments(w, e, si, sj)
     out = jnp.zeros((N, 3, 6), r.dtype)
-    out = out.at[ic].add(moments(si))
-    out = out.at[jc].add(moments(sj))
+    out = out.at[ic].add(mi)
+    out = out.at[jc].add(mj)
     if kink:
         out = out.at[:, 2].add(contact_kink_sums(r, n, l, alive, params, pairs))
     return out
-
 
 
 def kink_weights(r, n, l, alive, params, pairs):
@@ -232,12 +245,23 @@ def kink_weights(r, n, l, alive, params, pairs):
     δ = 2R − min(d_lo, d_hi), and τ(θ) = (1 − sin²θ/`KINK_WINDOW_SIN2`)₊² a taper
     in the angle θ between the cells (crossing cells have no such kink).
     """
+    pairs = kink_order(pairs)
+    valid, (ic, jc), args = gather_pair_cols(r, n, l, alive, pairs)
+    return (ic, jc) + kink_entry_weights(valid, args, params)
+
+
+def kink_order(pairs):
+    """The pairs (2, M) as (lower slot, higher slot), the order `kink_weights` takes them in."""
     # the stretch is found on cell i's axis, which makes the weights depend (slightly) on
     # the order of the pair: take every pair as (lower slot, higher slot), so that a
     # contact list (division pairs come as (new slot, old slot)) gives the blocks of
     # all pairs exactly
-    pairs = jnp.stack([jnp.minimum(pairs[0], pairs[1]), jnp.maximum(pairs[0], pairs[1])])
-    valid, (ic, jc), (ri, ni, li, rj, nj, lj) = gather_pair_cols(r, n, l, alive, pairs)
+    return jnp.stack([jnp.minimum(pairs[0], pairs[1]), jnp.maximum(pairs[0], pairs[1])])
+
+
+def kink_entry_weights(valid, args, params):
+    """The per-pair part of `kink_weights`, on pairs gathered in `kink_order`: (w, g_i, g_j)."""
+    ri, ni, li, rj, nj, lj = args
     lo_s, lo_t, hi_s, hi_t = overlap_end_parameters_cols(ri, ni, li, rj, nj, lj)
 
     def end(sig, tau):
@@ -257,7 +281,15 @@ def kink_weights(r, n, l, alive, params, pairs):
     sin2 = 1.0 - dot(ni, nj) ** 2
     taper = jnp.square(jnp.clip(1.0 - sin2 / KINK_WINDOW_SIN2, 0.0, 1.0))
     w = slope * taper / jnp.maximum(jnp.abs(h), KINK_FLOOR_R * params.R)
-    return ic, jc, jnp.where(valid, w, 0.0), g_i, g_j
+    return jnp.where(valid, w, 0.0), g_i, g_j
+
+
+def kink_outer_products(w, g_i, g_j):
+    """Each pair's terms of `contact_kink_sums` at its two ends: (M, 6) w g gᵀ (packed) for i and j."""
+    def outer(g):
+        return w[:, None] * jnp.stack([g[a] * g[b] for a, b in _SYM], -1)
+
+    return outer(g_i), outer(g_j)
 
 
 def contact_kink_sums(r, n, l, alive, params, pairs):
@@ -292,9 +324,6 @@ def contact_kink_sums(r, n, l, alive, params, pairs):
     """
     N = r.shape[0]
     ic, jc, w, g_i, g_j = kink_weights(r, n, l, alive, params, pairs)
-
-    def outer(g):
-        return w[:, None] * jnp.stack([g[a] * g[b] for a, b in _SYM], -1)
-
+    ki, kj = kink_outer_products(w, g_i, g_j)
     out = jnp.zeros((N, 6), r.dtype)
-    return out.at[ic].add(outer(g_i)).at[jc].add(outer(g_j))
+    return out.at[ic].add(ki).at[jc].add(kj)

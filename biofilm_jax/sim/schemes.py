@@ -32,9 +32,9 @@ from typing import Any, ClassVar, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ..physics.energy import contact_energy, pair_closest
 from ..physics.mobility import advance_orientation, friction_coefficients, implicit_solve, velocities
-from ..physics.stiffness import contact_gn_sums, packed_stiffness, surface_forces_and_hessian
+from ..physics.pair_sums import contact_terms
+from ..physics.stiffness import packed_stiffness, surface_forces_and_hessian
 from .contacts import centre_line_move
 from .state import CellState
 
@@ -64,7 +64,7 @@ class Advance(NamedTuple):
 def mechanics_forces(cells: CellState, pairs, params, stiffness: bool = True):
     """Forces of S16 and (optionally) the implicit schemes' stiffness terms, in one pass.
 
-    The closest points of the listed pairs are found once (`energy.pair_closest`)
+    The pairs are gathered and their closest points found once (`pair_sums.contact_terms`),
     and serve both the contact forces (``jax.grad`` of `energy.contact_energy`)
     and the Gauss–Newton blocks with the near-parallel kink term (`stiffness.contact_kink_sums`:
     a secant stiffness for the torque jump where the closest point of two near-parallel
@@ -77,14 +77,12 @@ def mechanics_forces(cells: CellState, pairs, params, stiffness: bool = True):
     contact blocks and surface = (h_zz, h_zn, h_nn), or None for both if not ``stiffness``.
     """
     r, n, l, alive = cells.r, cells.n, cells.l, cells.alive
-    closest = pair_closest(r, n, l, alive, pairs)
-    gr, gn = jax.grad(contact_energy, argnums=(0, 1))(r, n, l, alive, params, pairs, closest)
+    gr, gn, S = contact_terms(r, n, l, alive, params, pairs, stiffness=stiffness)
     Fz, Gz, hzz, hzn, hnn = surface_forces_and_hessian(r, n, l, params)
     F = (-gr).at[:, 2].add(jnp.where(alive, Fz, 0.0))
     G = (-gn).at[:, 2].add(jnp.where(alive, Gz, 0.0))
     if not stiffness:
         return F, G, None, None
-    S = contact_gn_sums(r, n, l, alive, params, pairs, closest, kink=True)
     return F, G, S, (hzz, hzn, hnn)
 
 

@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 
 from biofilm_jax.params import default_params
-from biofilm_jax.physics import stiffness
+from biofilm_jax.physics import pair_sums, stiffness
 from biofilm_jax.physics.energy import all_pairs, pair_energy
 from biofilm_jax.physics.mobility import friction_coefficients, implicit_solve, velocities
 from biofilm_jax.sim import schemes
@@ -89,12 +89,12 @@ def _stepper(kink):
     scheme = schemes.SemiImplicit()
 
     def step(c, noise, dt):
-        orig = schemes.contact_gn_sums
-        schemes.contact_gn_sums = functools.partial(stiffness.contact_gn_sums, kink=kink)
+        orig = schemes.contact_terms
+        schemes.contact_terms = functools.partial(pair_sums.contact_terms, kink=kink)
         try:  # (read while tracing)
             a = scheme.advance(c, ps, p, dt, dt, noise)
         finally:
-            schemes.contact_gn_sums = orig
+            schemes.contact_terms = orig
         return c.replace(r=a.r, n=a.n)
 
     return jax.jit(step)

@@ -57,3 +57,21 @@ def test_surface_hessian_with_boundary_equals_psd_of_raw_to_round_off():
     for a, b in zip(with_b, without):
         scale = float(jnp.max(jnp.abs(b)))
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=rtol * scale)
+
+
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_materialize_is_bitwise_identity_with_identity_derivative(dtype):
+    # materialize is 0 + x per row (a scatter-add into zeros at its own indices): the
+    # same IEEE argument as for the boundary, and a linear map with derivative 1
+    from biofilm_jax.physics.fusion import materialize
+
+    rng = np.random.default_rng(2)
+    x = jnp.asarray(np.c_[rng.normal(size=(40, 3)) * 10.0 ** rng.integers(-30, 30, (40, 3))], dtype)
+    x = x.at[0].set(jnp.asarray([np.inf, -np.inf, np.nan], dtype))
+    y = jax.jit(materialize)(x)
+    assert y.dtype == x.dtype and y.shape == x.shape
+    np.testing.assert_array_equal(np.asarray(y), np.asarray(x))
+    f = lambda v: jnp.sum(jnp.sin(materialize(v * v)))
+    g = lambda v: jnp.sum(jnp.sin(v * v))
+    xs = jnp.asarray(rng.normal(size=(20, 3)), dtype)
+    np.testing.assert_array_equal(np.asarray(jax.grad(f)(xs)), np.asarray(jax.grad(g)(xs)))
