@@ -155,7 +155,9 @@ def gn_moments(w, e, si, sj):
     wee = w[:, None] * ee
 
     def moments(s):
-        return jnp.stack([wee, s[:, None] * wee, (s * s)[:, None] * wee], 1)  # (M, 3, 6)
+        # (1, s, s²) ⊗ wee as a broadcast product (M, 3, 6): the same products as a stack of
+        # wee, s·wee and s²·wee (1·x = x), which XLA:CPU wrote element by element, 1.6× slower
+        return jnp.stack([jnp.ones_like(s), s, s * s], 1)[:, :, None] * wee[:, None, :]
 
     return moments(si), moments(sj)
 
