@@ -74,9 +74,7 @@ def kept_indices(keep, size: int, block: int | None = None):
     count = inclusive[-1]
 
     def outputs(k):
-        # first block with more than k; unrolled: the default ("scan") is a while loop, which
-        # XLA:CPU runs as a few tiny kernels per iteration (the same integers either way)
-        blk = jnp.searchsorted(blocks[:, -1], k, side="right", method="scan_unrolled").astype(jnp.int32)
+        blk = jnp.searchsorted(blocks[:, -1], k, side="right").astype(jnp.int32)  # first block with more than k
         found = blk < blocks.shape[0]
         blk = jnp.minimum(blk, blocks.shape[0] - 1)
         w = jnp.minimum(32 * blk + jnp.sum(blocks[blk] <= k[:, None], axis=1, dtype=jnp.int32), W - 1)
