@@ -9,6 +9,4 @@
   growth     exponential growth S2–S4 and division
   stiffness  per-cell stiffness blocks for the implicit steps
   fusion     fusion boundaries: long expressions computed once on XLA:CPU, not per consumer
-  pair_sums  the contact forces and stiffness sums of one step, from one gather of the pairs
-  threefry   jax.random's Threefry lowered without a loop on the CPU (same bits)
 """

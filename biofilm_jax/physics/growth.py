@@ -16,10 +16,6 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .threefry import unroll_threefry_on_cpu
-
-unroll_threefry_on_cpu()  # the draws below: same bits, no loop on the CPU (`threefry`)
-
 __all__ = ["grow_length", "time_to_length", "daughter_positions", "normal_by_id", "alpha_for_ids"]
 
 
