@@ -56,6 +56,7 @@ def main(argv=None):
     from biofilm_jax.config import parse_config
     from biofilm_jax.physics.energy import contact_energy, pair_closest
     from biofilm_jax.physics.mobility import friction_coefficients
+    from biofilm_jax.physics.pair_sums import contact_terms
     from biofilm_jax.physics.stiffness import contact_gn_sums, surface_forces_and_hessian
     from biofilm_jax.sim import colony, schemes
     from biofilm_jax.sim.run import Run, capacity_at_least, run_dtype
@@ -94,6 +95,8 @@ def main(argv=None):
     piece("surface forces + (z, n_z) Hessian", lambda c: surface_forces_and_hessian(c.r, c.n, c.l, p), cells)
     piece("Gauss-Newton contact blocks", lambda c: contact_gn_sums(c.r, c.n, c.l, c.alive, p, pairs, closest),
           cells)
+    piece("contact terms: forces + blocks + kink, one gather (pair_sums)",
+          lambda c: contact_terms(c.r, c.n, c.l, c.alive, p, pairs), cells)
     piece("friction coefficients (S15)", lambda c: friction_coefficients(c.r, c.n, c.l, p), cells)
     piece("mechanics_forces (all of the above, fused)", lambda c: schemes.mechanics_forces(c, pairs, p), cells)
     scheme = schemes.scheme_named(args.scheme)
