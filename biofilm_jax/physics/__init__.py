@@ -9,4 +9,5 @@
   growth     exponential growth S2–S4 and division
   stiffness  per-cell stiffness blocks for the implicit steps
   fusion     fusion boundaries: long expressions computed once on XLA:CPU, not per consumer
+  pair_sums  the contact forces and stiffness sums of one step, from one gather of the pairs
 """

@@ -21,7 +21,7 @@ the duplication comes back.
 
 Under XLA:CPU's default (fusion) emitters a consumer fusion may take the reduction in
 too: the quadrature of `surface.area_moments`, behind a `boundary`, was computed again
-for each of the nine entries of a cell's (3, 3) friction (`mobility`), 0.13 ms of
+for each of the six in-plane entries of a cell's (3, 3) friction (`mobility`), 0.13 ms of
 1,280 cells' friction against 0.05.  `materialize` is the stronger boundary: a
 scatter-add of the value into zeros at its own indices, which XLA:CPU never fuses
 into a consumer.  It too is exact (0 + x) and its derivative the identity (a
