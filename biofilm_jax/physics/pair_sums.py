@@ -25,7 +25,7 @@ import jax.numpy as jnp
 
 from .energy import gather_prepared, pair_energy_cols, prepared_rows, row_args
 from .geometry import closest_parameters_cols
-from .stiffness import gn_entry_weights, gn_moments, kink_entry_weights, kink_order, kink_outer_products
+from .stiffness import gn_entry_weights, gn_moments, kink_entry_weights, kink_order, kink_outer_products, summed_blocks
 
 __all__ = ["contact_terms"]
 
@@ -60,11 +60,9 @@ def contact_terms(r, n, l, alive, params, pairs, stiffness: bool = True, kink: b
     ct = jnp.where(prep[3][:, None], ct, 0.0)
     if not stiffness:
         return ct[:, :3], ct[:, 3:], None
-    mi, mj = gn_moments(*gn_entry_weights(valid, args, params, closest))
-    S = jnp.zeros((N, 3, 6), r.dtype).at[ic].add(mi).at[jc].add(mj)
-    if not kink:
-        return ct[:, :3], ct[:, 3:], S
-    kvalid, (kic, kjc), (ka, kb), (kla, klb) = gather_prepared(prep, kink_order(pairs))
-    ki, kj = kink_outer_products(*kink_entry_weights(kvalid, row_args(ka, kla, kb, klb), params))
-    S = S.at[:, 2].add(jnp.zeros((N, 6), r.dtype).at[kic].add(ki).at[kjc].add(kj))
-    return ct[:, :3], ct[:, 3:], S
+    gn_ends = (ic, jc) + gn_moments(*gn_entry_weights(valid, args, params, closest))
+    kink_ends = None
+    if kink:
+        kvalid, (kic, kjc), (ka, kb), (kla, klb) = gather_prepared(prep, kink_order(pairs))
+        kink_ends = (kic, kjc) + kink_outer_products(*kink_entry_weights(kvalid, row_args(ka, kla, kb, klb), params))
+    return ct[:, :3], ct[:, 3:], summed_blocks(N, r.dtype, gn_ends, kink_ends)

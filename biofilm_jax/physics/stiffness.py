@@ -43,7 +43,8 @@ from .vec import dot
 
 __all__ = ["surface_hessian_zn", "surface_forces_and_hessian", "surface_forces_and_raw_hessian", "contact_gn_weights", "contact_gn_blocks", "contact_gn_sums",
            "contact_kink_sums", "kink_weights", "packed_stiffness", "psd_2x2",
-           "gn_entry_weights", "gn_moments", "kink_order", "kink_entry_weights", "kink_outer_products"]
+           "gn_entry_weights", "gn_moments", "kink_order", "kink_entry_weights", "kink_outer_products",
+           "summed_blocks"]
 
 #: sin² of the angle between two cells beyond which no kink stiffness is added (30°).
 KINK_WINDOW_SIN2 = 0.25
@@ -226,13 +227,28 @@ def contact_gn_sums(r, n, l, alive, params, pairs, closest=None, kink=False):
     """
     N = r.shape[0]
     ic, jc, w, e, si, sj = contact_gn_weights(r, n, l, alive, params, pairs, closest)
-    mi, mj = gn_moments(w, e, si, sj)
-    out = jnp.zeros((N, 3, 6), r.dtype)
-    out = out.at[ic].add(mi)
-    out = out.at[jc].add(mj)
+    gn_ends = (ic, jc) + gn_moments(w, e, si, sj)
+    kink_ends = None
     if kink:
-        out = out.at[:, 2].add(contact_kink_sums(r, n, l, alive, params, pairs))
-    return out
+        kic, kjc, kw, g_i, g_j = kink_weights(r, n, l, alive, params, pairs)
+        kink_ends = (kic, kjc) + kink_outer_products(kw, g_i, g_j)
+    return summed_blocks(N, r.dtype, gn_ends, kink_ends)
+
+
+def summed_blocks(N: int, dtype, gn_ends, kink_ends=None):
+    """The per-cell sums of the contact stiffness terms, (N, 3, 6), in the one order they are summed.
+
+    gn_ends = (i, j, m_i, m_j): each pair's ends (M,) and Gauss–Newton moments (M, 3, 6)
+    (`gn_moments`), summed at i, then at j; kink_ends = (i, j, k_i, k_j) with the kink
+    terms (M, 6) (`kink_outer_products`, ends in `kink_order`), summed apart in the same way
+    and then added to the n–n block (S_2).  Used by `contact_gn_sums` and
+    `pair_sums.contact_terms`."""
+    ic, jc, mi, mj = gn_ends
+    out = jnp.zeros((N, 3, 6), dtype).at[ic].add(mi).at[jc].add(mj)
+    if kink_ends is None:
+        return out
+    kic, kjc, ki, kj = kink_ends
+    return out.at[:, 2].add(jnp.zeros((N, 6), dtype).at[kic].add(ki).at[kjc].add(kj))
 
 
 def kink_weights(r, n, l, alive, params, pairs):
