@@ -15,7 +15,9 @@ of the two ends' cotangents, in the same order, that ``jax.grad`` of
 transpose of slicing rows into columns is a pad and a sum of six pads per end, and
 XLA fused the whole backward pass of the pair energy into that sum once for each of
 its six entries.  Taken per column and stacked, the forces of 5,120 listed entries
-took 0.26 ms against 0.37 (benchmarks/profile_step.py), with the same bits (tests).
+took 0.26 ms against 0.37 (both jitted in one process, the 1,000-cell scene of
+docs/performance.md, "twelfth session").  The default run's results are the same bit for
+bit; the tests hold the two to round-off (tests/physics/test_pair_sums.py).
 """
 
 from __future__ import annotations

@@ -157,7 +157,8 @@ def gn_moments(w, e, si, sj):
 
     def moments(s):
         # (1, s, s²) ⊗ wee as a broadcast product (M, 3, 6): the same products as a stack of
-        # wee, s·wee and s²·wee (1·x = x), which XLA:CPU wrote element by element, 1.6× slower
+        # wee, s·wee and s²·wee (1·x = x); measured alone on 5,120 entries no faster than the
+        # stack (0.273 against 0.275 ms median, docs/performance.md)
         return jnp.stack([jnp.ones_like(s), s, s * s], 1)[:, :, None] * wee[:, None, :]
 
     return moments(si), moments(sj)
