@@ -44,6 +44,8 @@ __all__ = [
     "prepared_rows",
     "gather_prepared",
     "row_args",
+    "closest_cols",
+    "masked_energies_cols",
     "all_pairs",
     "pair_energies",
     "pair_closest",
@@ -179,7 +181,19 @@ def pair_closest(r, n, l, alive, pairs):
     and the stiffness blocks (`stiffness.contact_gn_sums`) of the same step.
     """
     _, _, args = gather_pair_cols(r, n, l, alive, pairs)
+    return closest_cols(args)
+
+
+def closest_cols(args):
+    """`pair_closest` on gathered columns ``args`` (`row_args`): (σ*, τ*) each (M,), with
+    the gradient stopped — the one place of that rule."""
     return jax.lax.stop_gradient(closest_parameters_cols(*args))
+
+
+def masked_energies_cols(valid, args, params, closest=None):
+    """`pair_energy_cols` of gathered columns ``args`` (`row_args`), 0 where not
+    ``valid`` (M,) — the one place of the pair mask of `pair_energies`."""
+    return jnp.where(valid, pair_energy_cols(*args, params, closest), 0.0)
 
 
 def pair_energies(r, n, l, alive, params, pairs, closest=None):
@@ -192,7 +206,7 @@ def pair_energies(r, n, l, alive, params, pairs, closest=None):
       closest: optional (σ*, τ*) from `pair_closest` (same r, n, l, pairs).
     """
     valid, _, args = gather_pair_cols(r, n, l, alive, pairs)
-    return jnp.where(valid, pair_energy_cols(*args, params, closest), 0.0)
+    return masked_energies_cols(valid, args, params, closest)
 
 
 def contact_energy(r, n, l, alive, params, pairs, closest=None):

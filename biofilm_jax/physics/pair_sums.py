@@ -25,8 +25,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .energy import gather_prepared, pair_energy_cols, prepared_rows, row_args
-from .geometry import closest_parameters_cols
+from .energy import closest_cols, gather_prepared, masked_energies_cols, prepared_rows, row_args
 from .stiffness import gn_entry_weights, gn_moments, kink_entry_weights, kink_order, kink_outer_products, summed_blocks
 
 __all__ = ["contact_terms"]
@@ -49,11 +48,10 @@ def contact_terms(r, n, l, alive, params, pairs, stiffness: bool = True, kink: b
     prep = prepared_rows(r, n, l, alive)
     valid, (ic, jc), (a, b), (la, lb) = gather_prepared(prep, pairs)
     args = row_args(a, la, b, lb)
-    closest = jax.lax.stop_gradient(closest_parameters_cols(*args))  # `energy.pair_closest`
+    closest = closest_cols(args)  # `energy.pair_closest`
 
     def energy(ca, cb):  # `energy.contact_energy` on the gathered columns
-        e = pair_energy_cols(ca[:3], ca[3:], la, cb[:3], cb[3:], lb, params, closest)
-        return jnp.sum(jnp.where(valid, e, 0.0))
+        return jnp.sum(masked_energies_cols(valid, (ca[:3], ca[3:], la, cb[:3], cb[3:], lb), params, closest))
 
     ga, gb = jax.grad(energy, argnums=(0, 1))(args[0] + args[1], args[3] + args[4])
     # the transpose of the rows' two gathers, then of `prepared_rows`' safe values
