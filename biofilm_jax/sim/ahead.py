@@ -13,18 +13,79 @@ anything else (a layout the colony outgrew, a buffer grown in between) goes the 
 jit way.  The executable is the one jit would have built for the same signature, so
 results are bit for bit those of a run without it (tested).
 
-Opt-in (``BIOFILM_JAX_COMPILE_AHEAD=1``): on a machine whose cores are all busy the
-extra thread only slows the run, the gain on an idle one is not yet measured, and a
-run that ends while a compile is in flight waits for it (`CompileAhead.close`).
+When to start is decided at each frame's end (`worth_compiling_ahead`, pure host
+arithmetic): the colony's net growth rate (`net_growth_rate`: observed over the last 30
+simulated minutes once it has 32 cells — removal included — ⟨α⟩ before) predicts when
+it fills its slots; the compile starts only if that comes before t_end and the frames
+after it would take longer (at the measured wall per frame, scaled to the new capacity)
+than a compile does (the first chunk's wall minus a normal chunk's).  A speculative
+compile that is never used costs a core for a compile's time, and a run that ends while
+one is in flight waits for it (`CompileAhead.close`), so a filling predicted near the
+end is not worth it.  On by default where the process may use ≥ 2 cores
+(`os.sched_getaffinity`); ``BIOFILM_JAX_COMPILE_AHEAD=0`` or ``=1`` turns it off or on
+whatever the cores (on, the rule above still decides when; the tests keep it off:
+tests/conftest.py).  Measured in docs/performance.md
+("fourteenth session"): the default run from a cold cache, off against on.
 """
 
 from __future__ import annotations
 
+import math
+import os
 import threading
 
 import jax
 
-__all__ = ["CompileAhead", "signature"]
+__all__ = ["CompileAhead", "signature", "net_growth_rate", "worth_compiling_ahead", "enabled"]
+
+#: Net growth is measured from this many live cells on (`net_growth_rate`) ...
+MIN_CELLS = 32
+#: ... over this much simulated time (s).
+WINDOW = 1800.0
+
+
+def enabled(environ=None, cores: int | None = None) -> bool:
+    """Whether a run compiles ahead: ``BIOFILM_JAX_COMPILE_AHEAD`` = "0"/"1" if set, else
+    whether the process may run on ≥ 2 cores (the compile needs one of its own)."""
+    flag = (os.environ if environ is None else environ).get("BIOFILM_JAX_COMPILE_AHEAD", "")
+    if flag in ("0", "1"):
+        return flag == "1"
+    if cores is None:
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return cores >= 2
+
+
+def net_growth_rate(history, alpha_mean: float, *, min_cells: int = MIN_CELLS, window: float = WINDOW) -> float:
+    """The colony's net growth rate (1/s) from ``history``, [(t (s), live cells)] at frame
+    ends, oldest first: ln(N₁/N₀)/(t₁ − t₀) from the last entry back to the latest one at
+    least ``window`` older (or the oldest), divisions and removals together — or the mean
+    growth rate ``alpha_mean`` (S1) while the colony has fewer than ``min_cells`` cells
+    (a few cells grow in steps, and removal has not begun)."""
+    t1, n1 = history[-1]
+    if n1 < min_cells:
+        return float(alpha_mean)
+    older = [(t, n) for t, n in history[:-1] if t1 - t >= window]
+    t0, n0 = older[-1] if older else (history[0] if len(history) > 1 else (t1, n1))
+    if t1 <= t0 or n0 <= 0:
+        return float(alpha_mean)
+    return math.log(n1 / n0) / (t1 - t0)
+
+
+def worth_compiling_ahead(*, t: float, t_end: float, n: int, capacity: int, next_capacity: int, rate: float,
+                          frame_dt: float, frame_wall: float, compile_wall: float) -> bool:
+    """Whether to compile the next capacity's chunk now: the colony of ``n`` cells at time
+    ``t``, growing at ``rate`` (1/s, `net_growth_rate`), fills its ``capacity`` slots at
+    t_hit = t + ln(capacity/n)/rate; yes if t_hit < ``t_end`` and the frames left after it,
+    (t_end − t_hit)/``frame_dt`` of them at ``frame_wall`` × next_capacity/capacity seconds
+    each (a step's cost goes with its slots), take longer than ``compile_wall`` seconds.
+    A rate ≤ 0 never fills it."""
+    if rate <= 0.0 or n <= 0:
+        return False
+    t_hit = t + max(0.0, math.log(capacity / n)) / rate
+    if t_hit >= t_end:
+        return False
+    wall_after = (t_end - t_hit) / frame_dt * frame_wall * next_capacity / capacity
+    return wall_after > compile_wall
 
 
 def signature(args: tuple, static: dict):

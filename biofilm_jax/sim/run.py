@@ -39,6 +39,7 @@ from ..errors import NonFiniteStateError, RunFileError, Status, StepTooLargeErro
 from ..physics.growth import alpha_for_ids
 from ..physics.surface import is_vertical, touches_surface
 from . import checkpoint
+from . import ahead as ahead_rule
 from .ahead import CompileAhead, signature
 from .colony import MAX_MOVE, StepOptions, empty_events, new_carry, run_chunk
 from .hostmem import release_free_memory
@@ -192,9 +193,13 @@ class Run:
         self.grid = None            # `neighbors.NeighborGrid`, built by `regrid`
         self.centre = None          # the colony's origin, fixed for the whole run
         self.nbrs = self.origin = self.park = None  # the jax-md list and its layout (device)
-        # the next capacity's chunk compiled in the background (`compile_ahead`); opt-in,
-        # with BIOFILM_JAX_COMPILE_AHEAD=1
-        self.ahead = CompileAhead() if os.environ.get("BIOFILM_JAX_COMPILE_AHEAD", "0") == "1" else None
+        # the next capacity's chunk compiled in the background (`compile_ahead`): on where
+        # there are ≥ 2 cores, or as BIOFILM_JAX_COMPILE_AHEAD=0/1 says (`ahead.enabled`)
+        self.ahead = CompileAhead() if ahead_rule.enabled() else None
+        self._ahead_key = None      # the next capacity and buffer sizes compiled ahead for (`frame_done`)
+        self.ahead_capacity = None  # the capacity of the chunk compiled ahead (`grow_buffers` may take it)
+        self._history = []          # (t, live cells) at frame ends, the last `ahead.WINDOW` (`frame_done`)
+        self._walls = {}            # capacity → wall times (s) of its frames (`frame_done`)
         self.euler_dt_max = None    # explicit Euler's stability bound 2/λ (s), computed when first needed (`check`)
         self._programs = set()      # signatures of the chunk programs called so far (`_called`)
         self.n_prunes = 0           # re-prunes of the contact list in the last chunk (`advance`)
@@ -279,16 +284,36 @@ class Run:
             self._programs.add(sig)
             release_free_memory()
 
-    def compile_ahead(self, carry) -> None:
-        """Start compiling, in the background (`ahead.CompileAhead`), the chunk at the
-        capacity the run grows to next, with the buffer sizes and grid it will have then
-        — if the colony may outgrow its capacity before t_end (N e^{⟨α⟩ t_left} > capacity)."""
-        c = carry.cells
-        n_alive = int(np.sum(np.asarray(c.alive)))
-        t_left = float(self.cfg.run.t_end) - float(carry.t)
-        if self.ahead is None or n_alive * math.exp(min(50.0, float(self.cfg.params.alpha_mean) * t_left)) <= c.capacity:
+    def frame_done(self, carry, n_alive: int, wall: float) -> None:
+        """After each frame: record its live cells and wall time (s; the first frame at a
+        capacity includes that capacity's compile), and start compiling the next
+        capacity's chunk if `ahead.worth_compiling_ahead` says so — evaluated while no
+        compile is in flight and that chunk is not compiled yet."""
+        t, cap = float(carry.t), carry.cells.capacity
+        self._history = [(t0, n0) for t0, n0 in self._history if t - t0 <= 2 * ahead_rule.WINDOW] + [(t, n_alive)]
+        walls = self._walls.setdefault(cap, [])
+        walls.append(wall)
+        if self.ahead is None or self.ahead.running() or len(walls) < 2 or self.steps_left(carry) <= 0:
             return
-        cap = grown_capacity(c.capacity, 0, self.small_growth)
+        normal = float(np.median(walls[1:]))
+        # a compile's wall: the first frame at a capacity less a normal one (the largest seen)
+        compile_wall = max(max(0.0, w[0] - float(np.median(w[1:]))) for w in self._walls.values() if len(w) > 1)
+        nxt = grown_capacity(cap, cap, self.small_growth)
+        key = (nxt, self.pairs_per_slot, self.cell_capacity, self.contacts_per_slot, carry.events.div_t.shape[0])
+        if key == self._ahead_key:
+            return  # compiled (or being compiled) for these buffer sizes already
+        rate = ahead_rule.net_growth_rate(self._history, float(self.cfg.params.alpha_mean))
+        if ahead_rule.worth_compiling_ahead(t=t, t_end=float(self.cfg.run.t_end), n=n_alive, capacity=cap,
+                                            next_capacity=nxt, rate=rate, frame_dt=self.frame_dt,
+                                            frame_wall=normal, compile_wall=compile_wall):
+            self.compile_ahead(carry, nxt)
+            self._ahead_key = key
+
+    def compile_ahead(self, carry, cap: int) -> None:
+        """Start compiling, in the background (`ahead.CompileAhead`), the chunk at ``cap``
+        slots with the buffer sizes and grid it will have then (nothing if that program
+        is compiled or compiling already)."""
+        c = carry.cells
         nxt = dataclasses.replace(self.chunk_start(carry), cells=c.with_capacity(cap),
                                   events=empty_events(max(carry.events.div_t.shape[0], cap), self.dtype))
         grid = NeighborGrid.build(np.asarray(c.r)[np.asarray(c.alive), :2], cap, self.cutoff, JAXMD_SKIN,
@@ -296,6 +321,7 @@ class Run:
         nbrs = grid.empty_list(cap, self.cell_capacity, self.pairs_per_slot * cap, self.dtype)
         self.ahead.start(run_chunk, *self._chunk_call(nxt, nbrs, jnp.asarray(grid.origin, self.dtype),
                                                       jnp.asarray(grid.park, self.dtype), self.steps_per_frame))
+        self.ahead_capacity = cap
 
     def frame_cells(self, carry) -> dict:
         """The live cells after a chunk (`checkpoint.cells_dict`), with a new grid laid out
@@ -362,7 +388,10 @@ class Run:
         E = starts[0].events.div_t.shape[0]
         if status & Status.CELL_SLOTS:
             n_alive = max(int(np.sum(np.asarray(s.cells.alive))) for s in starts)
-            cap = grown_capacity(starts[0].cells.capacity, n_alive, self.small_growth)
+            C = starts[0].cells.capacity
+            cap = grown_capacity(C, n_alive, self.small_growth)
+            if self.ahead_capacity is not None and cap <= self.ahead_capacity <= grown_capacity(C, C, self.small_growth):
+                cap = self.ahead_capacity  # the bucket compiled ahead: as the rule gives for a full colony
             starts = [dataclasses.replace(s, cells=s.cells.with_capacity(cap), events=empty_events(max(E, cap), self.dtype))
                       for s in starts]
             self.regrid(self._carries(starts))
@@ -622,7 +651,6 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
     else:
         arrays, attrs, frame0, writer = resume_from
         carry = run.restore(arrays, attrs)
-    run.compile_ahead(carry)
     cells = checkpoint.cells_dict(carry.cells)
     bar = _Progress(cfg, frame0 * run.frame_dt, float(carry.t), progress)
     failing = True
@@ -642,20 +670,21 @@ def simulate(cfg, out=None, *, progress=True, resume_from=None, stop_after_frame
     # critical path.  The pending frame is written before anything else can stop the run
     # (a failed chunk, Ctrl-C during a compile), so no frame is lost.
     pending = None
+    frame_wall0 = time.perf_counter()
     try:
         for written, frame in enumerate(range(frame0, run.n_frames), start=1):
             k = run.steps_left(carry)
             if k <= 0:
                 break
-            capacity = carry.cells.capacity
             try:
                 launched = run.launch(carry, k)
             finally:
                 emit()
             carry = run.finish(launched)
-            if carry.cells.capacity != capacity:
-                run.compile_ahead(carry)
             cells = run.frame_cells(carry)  # (regridded first if outgrown: the checkpoint holds the new grid)
+            now = time.perf_counter()
+            run.frame_done(carry, len(cells["l"]), now - frame_wall0)  # (may start a compile ahead)
+            frame_wall0 = now
             pending = (carry, cells, frame)
             if stop_after_frames is not None and written >= stop_after_frames:
                 break

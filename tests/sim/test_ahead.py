@@ -14,7 +14,7 @@ import pytest
 
 from biofilm_jax.config import load_config
 from biofilm_jax.sim import run as run_module
-from biofilm_jax.sim.ahead import CompileAhead, signature
+from biofilm_jax.sim.ahead import CompileAhead, enabled, net_growth_rate, signature, worth_compiling_ahead
 
 
 @jax.jit
@@ -48,26 +48,94 @@ def test_a_failed_compile_is_dropped():
     assert ahead.get((jnp.ones(4),), {}) is None
 
 
-@pytest.mark.slow
+def test_the_growth_rate_is_the_observed_net_rate_over_the_last_half_hour():
+    """`net_growth_rate`: a history N(t) = N₀ e^{rt} (frames 5 min apart) gives r back
+    (ln(N₁/N₀)/Δt of an exponential is r exactly); a colony that grew at r₁ and then at
+    r₂ for the last 40 min gives r₂ (the window is 30 min); one that shrinks gives a
+    negative rate; below 32 cells it is ⟨α⟩ whatever the history."""
+    r, r2, alpha = 2.0e-4, 5.0e-5, 3.3e-4
+    ts = 300.0 * np.arange(25)
+    hist = [(t, 100.0 * np.exp(r * t)) for t in ts]
+    assert net_growth_rate(hist, alpha) == pytest.approx(r, rel=1e-12)
+    t_k = ts[-1]  # then 8 more frames (40 min) at r₂
+    hist2 = hist + [(t_k + 300.0 * j, hist[-1][1] * np.exp(r2 * 300.0 * j)) for j in range(1, 9)]
+    assert net_growth_rate(hist2, alpha) == pytest.approx(r2, rel=1e-12)
+    shrink = [(t, 500.0 * np.exp(-r * t)) for t in ts]
+    assert net_growth_rate(shrink, alpha) == pytest.approx(-r, rel=1e-12)
+    few = [(t, 2.0 ** (t / 2100.0)) for t in ts]   # 1 → 2^(7200/2100) ≈ 10.8 cells
+    assert net_growth_rate(few, alpha) == alpha
+    assert net_growth_rate([(0.0, 40.0)], alpha) == alpha  # one frame: nothing observed yet
+
+
+def test_compile_ahead_only_when_the_colony_fills_its_slots_early_enough():
+    """`worth_compiling_ahead` by hand: one cell at t = 600 s doubling every 2,100 s fills
+    256 slots at t_hit = 600 + 8 × 2,100 = 17,400 s; to t_end = 36,000 s that leaves
+    18,600/300 = 62 frames of 0.05 s × 1,280/256 = 0.25 s, i.e. 15.5 s after the hit:
+    worth a 7.5-s compile, not a 16-s one.  A colony that does not grow (rate ≤ 0), or
+    fills its slots after t_end, never; one already full (N ≥ capacity) fills them now."""
+    base = dict(t=600.0, t_end=36000.0, n=1, capacity=256, next_capacity=1280, rate=np.log(2.0) / 2100.0,
+                frame_dt=300.0, frame_wall=0.05)
+    assert worth_compiling_ahead(**base, compile_wall=7.5)
+    assert worth_compiling_ahead(**base, compile_wall=15.4)
+    assert not worth_compiling_ahead(**base, compile_wall=15.6)
+    assert not worth_compiling_ahead(**{**base, "rate": 0.0}, compile_wall=0.1)
+    assert not worth_compiling_ahead(**{**base, "rate": -1e-4}, compile_wall=0.1)
+    assert not worth_compiling_ahead(**{**base, "t_end": 17000.0}, compile_wall=0.1)   # fills after t_end
+    # full now: 35,400 s left = 118 frames × 0.25 s = 29.5 s after the hit
+    assert worth_compiling_ahead(**{**base, "n": 256}, compile_wall=29.4)
+    assert not worth_compiling_ahead(**{**base, "n": 256}, compile_wall=29.6)
+
+
+def test_compile_ahead_is_on_with_two_cores_or_as_the_environment_says():
+    """`ahead.enabled`: BIOFILM_JAX_COMPILE_AHEAD=0/1 decides; unset (or another value),
+    two or more usable cores turn it on, one does not."""
+    assert enabled({}, cores=2) and not enabled({}, cores=1)
+    assert not enabled({"BIOFILM_JAX_COMPILE_AHEAD": "0"}, cores=16)
+    assert enabled({"BIOFILM_JAX_COMPILE_AHEAD": "1"}, cores=1)
+    assert enabled({"BIOFILM_JAX_COMPILE_AHEAD": "yes"}, cores=2)
+
+
 def test_a_run_with_chunks_compiled_ahead_is_bit_identical(monkeypatch):
-    """A 2-h run from capacity 8 grows to 32 slots: with compile-ahead on, the chunks at 32
-    slots run on the executable compiled in the background (used ≥ 1), and every cell of
+    """A 1.5-h run from 4 slots grows to 64: with compile-ahead on (and its rule forced
+    to say yes), the chunk at 64 slots is compiled in the background after the second
+    frame and the chunks at 64 slots run on that executable (used ≥ 1); every cell of
     the final state equals that of the same run with it off."""
-    cfg = load_config("configs/small.toml", ["run.t_end_h=2.5", "run.capacity=8", "run.dtype=\"float64\""])
+    cfg = load_config("configs/small.toml", ["run.t_end_h=1.5", "run.capacity=4", "run.dtype=\"float64\""])
     runs = []
-    original = run_module.Run.compile_ahead
+    original = run_module.Run.__init__
 
-    def spy(self, carry):
+    def spy(self, *args, **kwargs):
+        original(self, *args, **kwargs)
         runs.append(self)
-        return original(self, carry)
 
-    monkeypatch.setattr(run_module.Run, "compile_ahead", spy)
+    monkeypatch.setattr(run_module.Run, "__init__", spy)
+    monkeypatch.setattr(run_module.ahead_rule, "worth_compiling_ahead", lambda **kw: True)
     monkeypatch.setenv("BIOFILM_JAX_COMPILE_AHEAD", "1")
     on = run_module.simulate(cfg, None, progress=False)
-    assert on.summary["capacity"] == 32 and runs[0].ahead.used >= 1
+    assert on.summary["capacity"] == 64 == runs[0].ahead_capacity
+    assert runs[0].ahead.started == 1 and runs[0].ahead.used >= 1
     monkeypatch.setenv("BIOFILM_JAX_COMPILE_AHEAD", "0")
     off = run_module.simulate(dataclasses.replace(cfg), None, progress=False)
-    assert runs[-1].ahead is None
+    assert runs[-1].ahead is None and off.summary["capacity"] == 64
     for k in ("r", "n", "l", "id", "parent", "t_birth"):
         np.testing.assert_array_equal(on.cells[k], off.cells[k])
     assert not runs[0].ahead.running()  # the run waited for its compile thread (no abort at exit)
+
+
+def test_a_run_stopped_early_waits_for_its_compile_thread(monkeypatch):
+    """A run stopped after 3 frames, its compile ahead started after the 2nd: `simulate`
+    returns with no compile thread left (a thread still inside XLA at interpreter exit
+    aborts the process: docs/stress.md)."""
+    cfg = load_config("configs/small.toml", ["run.t_end_h=1.5", "run.capacity=4"])
+    runs = []
+    original = run_module.Run.__init__
+
+    def spy(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        runs.append(self)
+
+    monkeypatch.setattr(run_module.Run, "__init__", spy)
+    monkeypatch.setattr(run_module.ahead_rule, "worth_compiling_ahead", lambda **kw: True)
+    monkeypatch.setenv("BIOFILM_JAX_COMPILE_AHEAD", "1")
+    run_module.simulate(cfg, None, progress=False, stop_after_frames=3)
+    assert runs[0].ahead.started == 1 and not runs[0].ahead.running()
