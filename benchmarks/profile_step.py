@@ -59,7 +59,8 @@ def main(argv=None):
     from biofilm_jax.physics.pair_sums import contact_terms
     from biofilm_jax.physics.stiffness import contact_gn_sums, surface_forces_and_hessian
     from biofilm_jax.sim import colony, schemes
-    from biofilm_jax.sim.run import Run, capacity_at_least, run_dtype
+    from biofilm_jax.sim.capacity import capacity_at_least
+    from biofilm_jax.sim.run import Run, run_dtype
     from biofilm_jax.sim.scenes import load_scene, packed_colony
     from biofilm_jax.sim.state import make_state
 

@@ -8,5 +8,7 @@ step benchmark.
   neighbors  jax-md neighbour lists with parked empty slots
   contacts   the contact list pruned from them, kept valid inside jit
   run        the host driver: chunks, capacity growth, frames, checkpoints
+  capacity   the capacity buckets of a run's cell slots
+  ahead      the next capacity's chunk compiled in the background, and when
   bench      timing of the colony step
 """

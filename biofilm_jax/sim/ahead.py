@@ -2,7 +2,7 @@
 
 A run's jitted chunk (`colony.run_chunk`) is compiled once per capacity of cell slots,
 and XLA takes seconds for each (most of a short run's wall time from a cold cache).
-The capacity a run grows to next is known in advance (`run.grown_capacity`), and so is
+The capacity a run grows to next is known in advance (`capacity.grown_capacity`), and so is
 the rest of that program's signature (buffer sizes, the neighbour grid of that
 capacity), so `CompileAhead` compiles it in a background thread (``jax.jit(...).lower(
 ...).compile()``, which releases the GIL) while the current capacity's chunks run on the
@@ -35,8 +35,9 @@ import os
 import threading
 
 import jax
+import numpy as np
 
-__all__ = ["CompileAhead", "signature", "net_growth_rate", "worth_compiling_ahead", "enabled"]
+__all__ = ["CompileAhead", "Planner", "signature", "net_growth_rate", "worth_compiling_ahead", "enabled"]
 
 #: Net growth is measured from this many live cells on (`net_growth_rate`) ...
 MIN_CELLS = 32
@@ -93,6 +94,38 @@ def signature(args: tuple, static: dict):
     fields), each leaf's abstract value (shape, dtype, weak type) and ``static``."""
     leaves, tree = jax.tree.flatten(args)
     return tree, tuple(jax.typeof(x) for x in leaves), tuple(sorted(static.items()))
+
+
+class Planner:
+    """What a run records at each frame's end for `worth_compiling_ahead`: (t, live
+    cells) over the last two `WINDOW`s and the wall time of every frame by capacity (the
+    first frame at a capacity includes its compile)."""
+
+    def __init__(self):
+        self.history = []   # (t (s), live cells), oldest first
+        self.walls = {}     # capacity → wall times (s) of its frames
+        self.key = None     # what the last compile ahead was started for (`ready`)
+
+    def record(self, t: float, n_alive: int, capacity: int, wall: float) -> None:
+        self.history = [(t0, n0) for t0, n0 in self.history if t - t0 <= 2 * WINDOW] + [(t, n_alive)]
+        self.walls.setdefault(capacity, []).append(wall)
+
+    def decide(self, *, t: float, t_end: float, capacity: int, next_capacity: int, alpha_mean: float,
+               frame_dt: float, key) -> bool:
+        """`worth_compiling_ahead` on what was recorded, once two frames at ``capacity``
+        are (a compile's wall: the first frame at a capacity less a normal one, the largest
+        seen); False if a compile was started for this ``key`` (capacity, buffer sizes)."""
+        walls = self.walls.get(capacity, [])
+        if len(walls) < 2 or key == self.key:
+            return False
+        compile_wall = max(max(0.0, w[0] - float(np.median(w[1:]))) for w in self.walls.values() if len(w) > 1)
+        rate = net_growth_rate(self.history, alpha_mean)
+        if not worth_compiling_ahead(t=t, t_end=t_end, n=self.history[-1][1], capacity=capacity,
+                                     next_capacity=next_capacity, rate=rate, frame_dt=frame_dt,
+                                     frame_wall=float(np.median(walls[1:])), compile_wall=compile_wall):
+            return False
+        self.key = key
+        return True
 
 
 class CompileAhead:

@@ -69,7 +69,7 @@ def bench(sizes=(100, 1000, 5000), dtypes=("float32", "float64"), schemes=("semi
 
     The cells are a packed disc of about each of ``sizes`` cells (`scenes.packed_colony`),
     or, with ``scene`` = (r, n, l) (`scenes.load_scene`), exactly those cells (sizes
-    ignored).  They start at the capacity bucket ≥ 1.25 × M (`run.capacity_at_least`), in the config's
+    ignored).  They start at the capacity bucket ≥ 1.25 × M (`capacity.capacity_at_least`), in the config's
     default parameters of ``mode`` (growth and division included, as in a run).
     ``warmup`` untimed steps relax the cells first; a timed chunk of ``steps`` steps
     is one frame of the default run (150 steps of 2 s), which starts, as in a run, with
@@ -119,7 +119,8 @@ def _bench_row(n_cells, scene, dtype_name, scheme, mode, dt, steps, repeats, war
     from ..config import parse_config
     from ..errors import SimulationError
     from .colony import new_carry
-    from .run import Run, capacity_at_least
+    from .capacity import capacity_at_least
+    from .run import Run
     from .scenes import packed_colony
     from .state import make_state
 

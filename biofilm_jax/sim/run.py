@@ -25,7 +25,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
-import os
 import re
 import signal
 import threading
@@ -41,6 +40,7 @@ from ..physics.surface import is_vertical, touches_surface
 from . import checkpoint
 from . import ahead as ahead_rule
 from .ahead import CompileAhead, signature
+from .capacity import grown_capacity
 from .colony import MAX_MOVE, StepOptions, empty_events, new_carry, run_chunk
 from .hostmem import release_free_memory
 from .integrate import first_nonfinite
@@ -49,7 +49,7 @@ from .schemes import Adaptive, scheme_named
 from .state import make_state
 
 __all__ = ["simulate", "resume", "Run", "RunResult", "initial_carry", "summarize_cells", "StepTooLargeError",
-           "NonFiniteStateError", "run_dtype", "capacity_at_least", "grown_capacity"]
+           "NonFiniteStateError", "run_dtype"]
 
 #: jax-md's own skin (dr_threshold, μm).  The jax-md list is consulted only when the
 #: contact list is re-pruned — by then a division has almost always moved a cell by
@@ -110,51 +110,6 @@ def summarize_cells(cells: dict, R: float) -> dict:
             "vertical_fraction": float(vertical.sum() / ns) if ns else 0.0}
 
 
-#: Relative steps of the cell capacity within each doubling from 1,024 slots up (`capacity_at_least`).
-CAPACITY_STEPS = (1.0, 1.25, 1.5, 1.75)
-
-
-def capacity_at_least(n: float) -> int:
-    """The smallest capacity bucket ≥ n: 64, 256, 1,024 (×4 while small: each new
-    capacity costs a compile), then 1,024·2^k × `CAPACITY_STEPS` (1,280, 1,536, 1,792,
-    2,048, 2,560, …).
-
-    Every per-cell and per-pair term of the step runs over all slots, dead ones
-    included, so the step's cost is that of its capacity: with ×2 growth a colony ran
-    in 50–100 % full arrays, with these buckets in 80–100 %, at the price of up to
-    four compiles per doubling instead of one.  The capacity is not part of the run
-    (`contacts.canonical_order`; tests/sim/test_capacity.py), so the buckets are a choice
-    of speed alone.
-    """
-    cap = 64
-    while cap < n and cap < 1024:
-        cap *= 4
-    if cap >= n:
-        return cap
-    base = 1024
-    while True:
-        for f in CAPACITY_STEPS:
-            if base * f >= n:
-                return int(base * f)
-        base *= 2
-
-
-def grown_capacity(capacity: int, n_alive: int, small_factor: int = 4) -> int:
-    """The next cell capacity: the bucket after ``capacity`` (`capacity_at_least`;
-    ×``small_factor`` below 1,024 slots, and past 1,024 to 1,280), and at least 1.25 × the
-    live cells.
-
-    A growth that would land on 1,024 slots goes on to 1,280: a colony that outgrows 256
-    (or 512) slots and then passes 1,024 cells would need 1,280 within a quarter of a
-    doubling, so the 1,024-slot program would cost a compile (~9 s cold, ~2.5 s warm on
-    a 2-core machine) for a short stay; one that stops below 1,024 cells pays 25 % more
-    per step instead.  (The default 10-h run: 256 → 1,280 slots, two programs instead of
-    three, the same cells bit for bit.)"""
-    cap = small_factor * capacity if capacity < 1024 else capacity_at_least(capacity + 1)
-    cap = max(cap, capacity_at_least(1.25 * n_alive))
-    return capacity_at_least(1025) if cap == 1024 else cap
-
-
 class Run:
     """One colony run on the host: its config, the step's static options, the buffer
     sizes, the neighbour grid and the current jax-md list.
@@ -196,10 +151,7 @@ class Run:
         # the next capacity's chunk compiled in the background (`compile_ahead`): on where
         # there are ≥ 2 cores, or as BIOFILM_JAX_COMPILE_AHEAD=0/1 says (`ahead.enabled`)
         self.ahead = CompileAhead() if ahead_rule.enabled() else None
-        self._ahead_key = None      # the next capacity and buffer sizes compiled ahead for (`frame_done`)
-        self.ahead_capacity = None  # the capacity of the chunk compiled ahead (`grow_buffers` may take it)
-        self._history = []          # (t, live cells) at frame ends, the last `ahead.WINDOW` (`frame_done`)
-        self._walls = {}            # capacity → wall times (s) of its frames (`frame_done`)
+        self.planner = ahead_rule.Planner()  # frames' cells and walls: when to compile ahead (`frame_done`)
         self.euler_dt_max = None    # explicit Euler's stability bound 2/λ (s), computed when first needed (`check`)
         self._programs = set()      # signatures of the chunk programs called so far (`_called`)
         self.n_prunes = 0           # re-prunes of the contact list in the last chunk (`advance`)
@@ -285,29 +237,18 @@ class Run:
             release_free_memory()
 
     def frame_done(self, carry, n_alive: int, wall: float) -> None:
-        """After each frame: record its live cells and wall time (s; the first frame at a
-        capacity includes that capacity's compile), and start compiling the next
-        capacity's chunk if `ahead.worth_compiling_ahead` says so — evaluated while no
-        compile is in flight and that chunk is not compiled yet."""
+        """After each frame: record its live cells and wall time (s), and start compiling
+        the next capacity's chunk if `ahead.Planner.decide` says so (while no compile is
+        in flight and none was started for these buffer sizes)."""
         t, cap = float(carry.t), carry.cells.capacity
-        self._history = [(t0, n0) for t0, n0 in self._history if t - t0 <= 2 * ahead_rule.WINDOW] + [(t, n_alive)]
-        walls = self._walls.setdefault(cap, [])
-        walls.append(wall)
-        if self.ahead is None or self.ahead.running() or len(walls) < 2 or self.steps_left(carry) <= 0:
+        self.planner.record(t, n_alive, cap, wall)
+        if self.ahead is None or self.ahead.running() or self.steps_left(carry) <= 0:
             return
-        normal = float(np.median(walls[1:]))
-        # a compile's wall: the first frame at a capacity less a normal one (the largest seen)
-        compile_wall = max(max(0.0, w[0] - float(np.median(w[1:]))) for w in self._walls.values() if len(w) > 1)
-        nxt = grown_capacity(cap, cap, self.small_growth)
+        nxt = grown_capacity(cap, self.small_growth)
         key = (nxt, self.pairs_per_slot, self.cell_capacity, self.contacts_per_slot, carry.events.div_t.shape[0])
-        if key == self._ahead_key:
-            return  # compiled (or being compiled) for these buffer sizes already
-        rate = ahead_rule.net_growth_rate(self._history, float(self.cfg.params.alpha_mean))
-        if ahead_rule.worth_compiling_ahead(t=t, t_end=float(self.cfg.run.t_end), n=n_alive, capacity=cap,
-                                            next_capacity=nxt, rate=rate, frame_dt=self.frame_dt,
-                                            frame_wall=normal, compile_wall=compile_wall):
+        if self.planner.decide(t=t, t_end=float(self.cfg.run.t_end), capacity=cap, next_capacity=nxt,
+                               alpha_mean=float(self.cfg.params.alpha_mean), frame_dt=self.frame_dt, key=key):
             self.compile_ahead(carry, nxt)
-            self._ahead_key = key
 
     def compile_ahead(self, carry, cap: int) -> None:
         """Start compiling, in the background (`ahead.CompileAhead`), the chunk at ``cap``
@@ -321,7 +262,6 @@ class Run:
         nbrs = grid.empty_list(cap, self.cell_capacity, self.pairs_per_slot * cap, self.dtype)
         self.ahead.start(run_chunk, *self._chunk_call(nxt, nbrs, jnp.asarray(grid.origin, self.dtype),
                                                       jnp.asarray(grid.park, self.dtype), self.steps_per_frame))
-        self.ahead_capacity = cap
 
     def frame_cells(self, carry) -> dict:
         """The live cells after a chunk (`checkpoint.cells_dict`), with a new grid laid out
@@ -387,11 +327,7 @@ class Run:
         """
         E = starts[0].events.div_t.shape[0]
         if status & Status.CELL_SLOTS:
-            n_alive = max(int(np.sum(np.asarray(s.cells.alive))) for s in starts)
-            C = starts[0].cells.capacity
-            cap = grown_capacity(C, n_alive, self.small_growth)
-            if self.ahead_capacity is not None and cap <= self.ahead_capacity <= grown_capacity(C, C, self.small_growth):
-                cap = self.ahead_capacity  # the bucket compiled ahead: as the rule gives for a full colony
+            cap = grown_capacity(starts[0].cells.capacity, self.small_growth)
             starts = [dataclasses.replace(s, cells=s.cells.with_capacity(cap), events=empty_events(max(E, cap), self.dtype))
                       for s in starts]
             self.regrid(self._carries(starts))

@@ -112,7 +112,7 @@ def test_a_run_with_chunks_compiled_ahead_is_bit_identical(monkeypatch):
     monkeypatch.setattr(run_module.ahead_rule, "worth_compiling_ahead", lambda **kw: True)
     monkeypatch.setenv("BIOFILM_JAX_COMPILE_AHEAD", "1")
     on = run_module.simulate(cfg, None, progress=False)
-    assert on.summary["capacity"] == 64 == runs[0].ahead_capacity
+    assert on.summary["capacity"] == 64
     assert runs[0].ahead.started == 1 and runs[0].ahead.used >= 1
     monkeypatch.setenv("BIOFILM_JAX_COMPILE_AHEAD", "0")
     off = run_module.simulate(dataclasses.replace(cfg), None, progress=False)

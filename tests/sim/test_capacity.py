@@ -1,14 +1,15 @@
-"""The capacity buckets of a growing run (`run.capacity_at_least`, issue 11).
+"""The capacity buckets of a growing run (`capacity.capacity_at_least`, issue 11).
 
 Every per-cell and per-pair term of the step runs over all slots, so the waste of a
 capacity is its share of empty slots.  The buckets 1,024·2^k·{1, 1.25, 1.5, 1.75}
-keep every capacity within 25 % of the next one, at four compiles per doubling;
-checked here: the arithmetic of the rule, by hand.
+keep every capacity within 25 % of the next one; a growing run takes every other
+one from 1,280 on (`capacity.grown_capacity`: two compiles per doubling); checked
+here: the arithmetic of the rules, by hand.
 """
 
 import pytest
 
-from biofilm_jax.sim.run import CAPACITY_STEPS, capacity_at_least
+from biofilm_jax.sim.capacity import CAPACITY_STEPS, capacity_at_least
 
 
 def test_buckets_by_hand():
@@ -50,13 +51,8 @@ def _colony(dtype, capacity):
     return cfg, new_carry(state, h=2.0, next_id=len(l))
 
 
-def test_the_capacity_grid_and_list_sizes_are_not_part_of_the_run():
-    """A chunk of 300 steps (≥ 10 divisions, a removal, re-prunes) in 128 and in 1,280 slots
-    — different grids, boxes and jax-md bins, and on either side of the length (1,024) from
-    which XLA:CPU once summed a cell's friction in another order — and with a contact list
-    of 1 entry per slot, which overflows and is grown and the chunk redone: the same live
-    cells, bit for bit.  The pair sums run in `contacts.canonical_order`, a division whose
-    pairs do not fit compacts the list or overflows it, never forces a prune (issue 11)."""
+def capacity_free_check():
+    """The body of the test below (run in a process of its own, under XLA's defaults)."""
     import jax
     import jax.numpy as jnp
     import numpy as np
@@ -83,16 +79,47 @@ def test_the_capacity_grid_and_list_sizes_are_not_part_of_the_run():
             np.testing.assert_array_equal(a[k], b[k], err_msg=k)
 
 
-def test_growth_skips_the_1024_bucket():
-    """`run.grown_capacity`: ×4 (a run) or ×2 (a batch) below 1,024 slots, but a growth
-    that would land on 1,024 goes on to 1,280 (a colony passing 1,024 cells needs 1,280
-    soon after: one compile fewer); from 1,280 on, the next bucket."""
-    from biofilm_jax.sim.run import grown_capacity
+def test_the_capacity_grid_and_list_sizes_are_not_part_of_the_run():
+    """A chunk of 300 steps (≥ 10 divisions, a removal, re-prunes) in 128 and in 1,280 slots
+    — different grids, boxes and jax-md bins — and with a contact list of 1 entry per slot,
+    which overflows and is grown and the chunk redone: the same live cells, bit for bit.
+    The pair sums run in `contacts.canonical_order`, a division whose pairs do not fit
+    compacts the list or overflows it, never forces a prune (issue 11).
 
-    assert [grown_capacity(c, 0, 4) for c in (64, 256, 1280, 1536)] == [256, 1280, 1536, 1792]
-    assert [grown_capacity(c, 0, 2) for c in (64, 128, 256, 512)] == [128, 256, 512, 1280]
-    assert grown_capacity(256, 900, 4) == 1280       # 1.25 × 900 = 1,125 > 1,024 anyway
-    assert grown_capacity(1280, 1500, 4) == 2048     # at least 1.25 × the live cells
+    Under XLA's defaults, what a user's run compiles with, in a process of its own: under
+    the suite's loop emitters (conftest.TEST_XLA_FLAGS) an AVX-512 host gave n one ulp
+    apart in 2 of 41 cells after one step between 128 and 1,280 slots.  And only up to
+    1,280 slots: from 1,536 on XLA:CPU sums a vector's 3 components in another order
+    (docs/performance.md, fourteenth session), which is why `capacity.grown_capacity`
+    depends on the capacity alone."""
+    import os
+    import subprocess
+    import sys
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}  # XLA's defaults
+    script = f"import sys; sys.path.insert(0, {here!r}); import test_capacity; test_capacity.capacity_free_check()"
+    done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-3000:]
+
+
+def test_growth_skips_the_1024_bucket_and_every_other_one_above():
+    """`capacity.grown_capacity`, a function of the capacity alone: ×4 (a run) or ×2 (a
+    batch) below 1,024 slots (at least 64), but a growth that would land on 1,024 goes on to 1,280 (a
+    colony passing 1,024 cells needs 1,280 soon after: one compile fewer); from 1,024 on,
+    the bucket ≥ 1.25 × capacity: 1,280 → 1,600 → 1,792 (1.75 · 1,024), 1,536 → 1,920 →
+    2,048, 1,792 → 2,240 → 2,560, 2,560 → 3,200 → 3,584, 3,584 → 4,480 → 5,120."""
+    from biofilm_jax.sim.capacity import grown_capacity
+
+    assert [grown_capacity(c, 4) for c in (64, 256, 1280, 1536, 1792, 2560, 3584)] == \
+        [256, 1280, 1792, 2048, 2560, 3584, 5120]
+    assert [grown_capacity(c, 2) for c in (64, 128, 256, 512)] == [128, 256, 512, 1280]
+    caps = [1280]
+    while caps[-1] < 131_072:
+        caps.append(grown_capacity(caps[-1]))
+    assert all(1.25 <= b / a <= 1.5 for a, b in zip(caps, caps[1:]))  # ×1.25–1.43: 2 compiles per doubling
+    assert len(caps) - 1 == 14                                          # 1,280 → 163,840 slots
+    assert grown_capacity(4) == grown_capacity(8) == 64 and grown_capacity(32) == 128  # a config's small start
 
 
 def test_a_growth_from_drop_programs_from_clears_the_chunk_programs(monkeypatch):
