@@ -11,7 +11,8 @@ import os
 # start, which inherit the environment): XLA:CPU's loop emitters instead of its fusion
 # emitters.  The suite is mostly compiles (several hundred programs of small colonies),
 # and these compile ~25 % faster; the programs run slower (~30 % at 1,000 cells), which
-# the tests' short runs barely feel.  A user's run compiles with XLA's defaults.  The
+# the tests' short runs barely feel.  A user's run compiles with XLA's defaults (plus the
+# chunk's sim/compiler.py options, which the tests keep).  The
 # same HLO through the other code generator differs at round-off only:
 # tests/test_xla_flags.py checks a run against one under XLA's defaults.  (LLVM at -O1,
 # --xla_backend_optimization_level=1, would save ~15 % more, but its round-off differs

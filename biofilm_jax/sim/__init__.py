@@ -10,5 +10,6 @@ step benchmark.
   run        the host driver: chunks, capacity growth, frames, checkpoints
   capacity   the capacity buckets of a run's cell slots
   ahead      the next capacity's chunk compiled in the background, and when
+  compiler   the XLA options of the chunk programs
   bench      timing of the colony step
 """

@@ -37,7 +37,8 @@ import numpy as np
 
 from ..errors import ConfigError, SimulationError, Status
 from . import checkpoint
-from .colony import empty_events, run_chunk
+from .colony import empty_events, run_chunk, run_chunk_nested
+from .compiler import CHUNK_COMPILER_OPTIONS
 from .neighbors import NeighborGrid
 from .run import JAXMD_SKIN, Run, initial_carry, run_dtype
 
@@ -101,7 +102,7 @@ def default_vector_width(per_device: int) -> int:
     return 1 if jax.default_backend() == "cpu" else per_device
 
 
-@partial(jax.jit, static_argnames=("n_steps", "opts", "contact_size", "width"))
+@partial(jax.jit, static_argnames=("n_steps", "opts", "contact_size", "width"), compiler_options=CHUNK_COMPILER_OPTIONS)
 def run_chunk_batch(carry, nbrs, origin, park, skin, params, dt, keys, n_steps: int, opts, contact_size: int,
                     width: int = 1):
     """`colony.run_chunk` for every member of a batch, in one program.
@@ -116,7 +117,7 @@ def run_chunk_batch(carry, nbrs, origin, park, skin, params, dt, keys, n_steps: 
     """
     def on_device(c, nb, p, k, origin, park, skin, dt):
         def one(args, opts=opts):
-            return run_chunk(*args[:2], origin, park, skin, args[2], dt, args[3], n_steps, opts, contact_size)
+            return run_chunk_nested(*args[:2], origin, park, skin, args[2], dt, args[3], n_steps, opts, contact_size)
 
         members = (c, nb, p, k)
         if width == 1:

@@ -23,9 +23,9 @@ def capacity_at_least(n: float) -> int:
     included, so the step's cost is that of its capacity: with ×2 growth a colony ran
     in 50–100 % full arrays, with these buckets in 80–100 %, at the price of up to
     four compiles per doubling instead of one (a growing run takes every other bucket from
-    1,280 on: `grown_capacity`).  Up to 1,280 slots the capacity is not part of the run
-    (`contacts.canonical_order`; tests/sim/test_capacity.py); from 1,536 on XLA:CPU sums
-    a vector's 3 components in another order (`grown_capacity`).
+    1,280 on: `grown_capacity`).  The capacity is not part of the run
+    (`contacts.canonical_order`, `compiler.CHUNK_COMPILER_OPTIONS`;
+    tests/sim/test_capacity.py).
     """
     cap = 64
     while cap < n and cap < 1024:
@@ -46,10 +46,10 @@ def grown_capacity(capacity: int, small_factor: int = 4) -> int:
     1,280 → 1,792 → 2,560 → 3,584 → 5,120 …, ~×1.4, two compiles per doubling).
 
     A function of the capacity alone, so that the next program is known in advance
-    (`ahead`): from 1,536 slots on, XLA:CPU sums the 3 components of a vector in another
-    order than below (measured on an AVX-512 host, docs/performance.md, fourteenth
-    session), so there the capacity sets a run's round-off and must not depend on anything
-    but the run.  (Until the fourteenth session it was the next bucket and at least 1.25 ×
+    (`ahead`), and so that a run's capacities depend on nothing but the run: where an
+    XLA:CPU version sums in another order at another size (YNNPACK's reductions from
+    1,536 rows in jaxlib 0.10.2, which `compiler` turns off where it can), the capacity
+    sets a run's round-off (docs/performance.md, fourteenth session).  (Until the fourteenth session it was the next bucket and at least 1.25 ×
     the live cells at the start of the chunk that overflowed: up to four compiles per
     doubling.)
 

@@ -48,13 +48,14 @@ from ..errors import Status
 from ..physics.energy import all_pairs
 from ..physics.growth import alpha_for_ids, daughter_positions, grow_length, normal_by_id
 from ..physics.surface import touches_surface
+from .compiler import CHUNK_COMPILER_OPTIONS
 from .contacts import DensePairs, ListedPairs, PrunedPairs, empty_contacts
 from .loops import any_member, repeated
 from .ranks import kept_indices
 from .schemes import Scheme, SemiImplicit, limit_step, scheme_named
 from .state import CellState
 
-__all__ = ["Events", "StepOptions", "SimCarry", "new_carry", "colony_step", "run_chunk", "simulate_dense", "empty_events", "detached", "chunk_status", "MAX_MOVE",
+__all__ = ["Events", "StepOptions", "SimCarry", "new_carry", "colony_step", "run_chunk", "run_chunk_nested", "chunk_steps", "simulate_dense", "empty_events", "detached", "chunk_status", "MAX_MOVE",
            "division_batch", "divide_due",
            "torque_noise_forces"]
 
@@ -363,8 +364,7 @@ def chunk_status(carry: SimCarry, ps, R) -> SimCarry:
     return dataclasses.replace(carry, status=status)
 
 
-@partial(jax.jit, static_argnames=("n_steps", "opts", "contact_size"))
-def run_chunk(carry: SimCarry, nbrs, origin, park, skin, params, dt, key, n_steps: int,
+def chunk_steps(carry: SimCarry, nbrs, origin, park, skin, params, dt, key, n_steps: int,
               opts: StepOptions, contact_size: int):
     """n_steps colony steps with a jax-md neighbour list and a contact list.
 
@@ -385,6 +385,15 @@ def run_chunk(carry: SimCarry, nbrs, origin, park, skin, params, dt, key, n_step
     step = lambda state: colony_step(*state, params, dt, key, opts)  # noqa: E731
     carry, ps = repeated(step, n_steps)((carry, ps))
     return chunk_status(carry, ps, params.R), ps
+
+
+_CHUNK_STATIC = ("n_steps", "opts", "contact_size")
+#: `chunk_steps` jitted with the chunk's XLA options (`compiler.CHUNK_COMPILER_OPTIONS`):
+#: what a run calls.
+run_chunk = jax.jit(chunk_steps, static_argnames=_CHUNK_STATIC, compiler_options=CHUNK_COMPILER_OPTIONS)
+#: The same, for a call inside another jit (`batch.run_chunk_batch`, which carries the
+#: options itself: JAX takes them on the top-level jit only).
+run_chunk_nested = jax.jit(chunk_steps, static_argnames=_CHUNK_STATIC)
 
 
 def simulate_dense(carry: SimCarry, params, dt, key, n_steps: int, opts: StepOptions):

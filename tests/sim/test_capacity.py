@@ -60,7 +60,7 @@ def capacity_free_check():
     from biofilm_jax.sim.run import Run
 
     out = []
-    for capacity, per_slot in [(128, 4), (1280, 4), (128, 1)]:
+    for capacity, per_slot in [(128, 4), (1280, 4), (2560, 4), (128, 1)]:
         cfg, carry = _colony(jnp.float32, capacity)
         run = Run(cfg, jnp.float32, jax.random.PRNGKey(0))
         run.contacts_per_slot = per_slot
@@ -72,7 +72,7 @@ def capacity_free_check():
         out[-1]["counts"] = (int(new.n_divisions), int(new.n_removed), run.contacts_per_slot)
     (a, *others) = out
     assert a["counts"][0] >= 10 and a["counts"][1] == 1
-    assert out[2]["counts"][2] > 1  # the 1-per-slot list overflowed and was grown
+    assert out[3]["counts"][2] > 1  # the 1-per-slot list overflowed and was grown
     for b in others:
         assert a["counts"][:2] == b["counts"][:2]
         for k in ("id", "r", "n", "l", "alpha"):
@@ -80,18 +80,17 @@ def capacity_free_check():
 
 
 def test_the_capacity_grid_and_list_sizes_are_not_part_of_the_run():
-    """A chunk of 300 steps (≥ 10 divisions, a removal, re-prunes) in 128 and in 1,280 slots
-    — different grids, boxes and jax-md bins — and with a contact list of 1 entry per slot,
-    which overflows and is grown and the chunk redone: the same live cells, bit for bit.
-    The pair sums run in `contacts.canonical_order`, a division whose pairs do not fit
-    compacts the list or overflows it, never forces a prune (issue 11).
+    """A chunk of 300 steps (≥ 10 divisions, a removal, re-prunes) in 128, 1,280 and 2,560
+    slots — different grids, boxes and jax-md bins — and with a contact list of 1 entry per
+    slot, which overflows and is grown and the chunk redone: the same live cells, bit for
+    bit.  The pair sums run in `contacts.canonical_order`, a division whose pairs do not fit
+    compacts the list or overflows it, never forces a prune (issue 11), and no reduction is
+    handed to YNNPACK, whose order differs from XLA's loops from 1,536 rows on
+    (`compiler.CHUNK_COMPILER_OPTIONS`; without it 2,560 slots differ from 128 in one ulp).
 
     Under XLA's defaults, what a user's run compiles with, in a process of its own: under
     the suite's loop emitters (conftest.TEST_XLA_FLAGS) an AVX-512 host gave n one ulp
-    apart in 2 of 41 cells after one step between 128 and 1,280 slots.  And only up to
-    1,280 slots: from 1,536 on XLA:CPU sums a vector's 3 components in another order
-    (docs/performance.md, fourteenth session), which is why `capacity.grown_capacity`
-    depends on the capacity alone."""
+    apart in 2 of 41 cells after one step between 128 and 1,280 slots."""
     import os
     import subprocess
     import sys
@@ -173,3 +172,17 @@ def test_a_growth_from_drop_programs_from_forgets_the_smaller_programs(monkeypat
     assert run_chunk._cache_size() == 1                      # the last capacity's program alone
     for k in ("r", "n", "l", "id", "parent", "t_birth"):
         np.testing.assert_array_equal(dropped.cells[k], kept.cells[k])
+
+
+def test_the_chunk_options_go_to_the_jaxlib_versions_they_were_checked_on():
+    """`compiler.chunk_compiler_options`: the YNN option for jaxlib 0.10.2 up to 0.11,
+    nothing for others (XLA rejects an option it does not know), and `colony.run_chunk`
+    compiles with the installed version's."""
+    from biofilm_jax.sim.colony import run_chunk
+    from biofilm_jax.sim.compiler import CHUNK_COMPILER_OPTIONS, chunk_compiler_options
+
+    opt = {"xla_cpu_experimental_ynn_fusion_type": ""}
+    assert chunk_compiler_options((0, 10, 2)) == opt == chunk_compiler_options((0, 10, 9))
+    assert chunk_compiler_options((0, 10, 1)) == {} == chunk_compiler_options((0, 11, 0))
+    assert chunk_compiler_options() == CHUNK_COMPILER_OPTIONS
+    assert dict(run_chunk._jit_info.compiler_options_kvs) == CHUNK_COMPILER_OPTIONS  # (jax's jit internals)
