@@ -95,12 +95,9 @@ def test_compile_ahead_is_on_with_two_cores_or_as_the_environment_says():
     assert enabled({"BIOFILM_JAX_COMPILE_AHEAD": "yes"}, cores=2)
 
 
-def test_a_run_with_chunks_compiled_ahead_is_bit_identical(monkeypatch):
-    """A 1.5-h run from 4 slots grows to 64: with compile-ahead on (and its rule forced
-    to say yes), the chunk at 64 slots is compiled in the background after the second
-    frame and the chunks at 64 slots run on that executable (used ≥ 1); every cell of
-    the final state equals that of the same run with it off."""
-    cfg = load_config("configs/small.toml", ["run.t_end_h=1.5", "run.capacity=4", "run.dtype=\"float64\""])
+def _forced_ahead(monkeypatch) -> list:
+    """Compile-ahead on, its rule forced to say yes; returns the list that collects every
+    `Run` made from now on (to read its ``ahead``)."""
     runs = []
     original = run_module.Run.__init__
 
@@ -111,6 +108,16 @@ def test_a_run_with_chunks_compiled_ahead_is_bit_identical(monkeypatch):
     monkeypatch.setattr(run_module.Run, "__init__", spy)
     monkeypatch.setattr(run_module.ahead_rule, "worth_compiling_ahead", lambda **kw: True)
     monkeypatch.setenv("BIOFILM_JAX_COMPILE_AHEAD", "1")
+    return runs
+
+
+def test_a_run_with_chunks_compiled_ahead_is_bit_identical(monkeypatch):
+    """A 1.5-h run from 4 slots grows to 64: with compile-ahead on (and its rule forced
+    to say yes), the chunk at 64 slots is compiled in the background after the second
+    frame and the chunks at 64 slots run on that executable (used ≥ 1); every cell of
+    the final state equals that of the same run with it off."""
+    cfg = load_config("configs/small.toml", ["run.t_end_h=1.5", "run.capacity=4", "run.dtype=\"float64\""])
+    runs = _forced_ahead(monkeypatch)
     on = run_module.simulate(cfg, None, progress=False)
     assert on.summary["capacity"] == 64
     assert runs[0].ahead.started == 1 and runs[0].ahead.used >= 1
@@ -127,15 +134,6 @@ def test_a_run_stopped_early_waits_for_its_compile_thread(monkeypatch):
     returns with no compile thread left (a thread still inside XLA at interpreter exit
     aborts the process: docs/stress.md)."""
     cfg = load_config("configs/small.toml", ["run.t_end_h=1.5", "run.capacity=4"])
-    runs = []
-    original = run_module.Run.__init__
-
-    def spy(self, *args, **kwargs):
-        original(self, *args, **kwargs)
-        runs.append(self)
-
-    monkeypatch.setattr(run_module.Run, "__init__", spy)
-    monkeypatch.setattr(run_module.ahead_rule, "worth_compiling_ahead", lambda **kw: True)
-    monkeypatch.setenv("BIOFILM_JAX_COMPILE_AHEAD", "1")
+    runs = _forced_ahead(monkeypatch)
     run_module.simulate(cfg, None, progress=False, stop_after_frames=3)
     assert runs[0].ahead.started == 1 and not runs[0].ahead.running()
