@@ -104,7 +104,7 @@ class Planner:
     def __init__(self):
         self.history = []   # (t (s), live cells), oldest first
         self.walls = {}     # capacity → wall times (s) of its frames
-        self.key = None     # what the last compile ahead was started for (`ready`)
+        self.key = None     # what the last compile ahead was started for (`decide`)
 
     def record(self, t: float, n_alive: int, capacity: int, wall: float) -> None:
         self.history = [(t0, n0) for t0, n0 in self.history if t - t0 <= 2 * WINDOW] + [(t, n_alive)]

@@ -14,7 +14,7 @@ import pytest
 
 from biofilm_jax.config import load_config
 from biofilm_jax.sim import run as run_module
-from biofilm_jax.sim.ahead import CompileAhead, enabled, net_growth_rate, signature, worth_compiling_ahead
+from biofilm_jax.sim.ahead import CompileAhead, Planner, enabled, net_growth_rate, signature, worth_compiling_ahead
 
 
 @jax.jit
@@ -84,6 +84,29 @@ def test_compile_ahead_only_when_the_colony_fills_its_slots_early_enough():
     # full now: 35,400 s left = 118 frames × 0.25 s = 29.5 s after the hit
     assert worth_compiling_ahead(**{**base, "n": 256}, compile_wall=29.4)
     assert not worth_compiling_ahead(**{**base, "n": 256}, compile_wall=29.6)
+
+
+def test_the_planner_measures_a_compile_and_starts_once_per_key():
+    """`Planner.decide` on recorded frames: one cell at 600 s (frames of 300 s), the first
+    frame at 256 slots 8.0 s (its compile) and the next ones 0.05 s, so a compile's wall is
+    8.0 − 0.05 = 7.95 s, against 15.5 s of frames after the filling at 17,400 s (the
+    numbers of the test above, with rate ⟨α⟩ = ln 2/2,100 s since the colony has < 32
+    cells): yes, once; no again for the same key, yes for another (a buffer grew); no
+    before two frames at this capacity (no compile measured yet)."""
+    alpha = np.log(2.0) / 2100.0
+    p = Planner()
+    p.record(300.0, 1, 256, 8.0)
+    kw = dict(t=300.0, t_end=36000.0, capacity=256, next_capacity=1280, alpha_mean=alpha, frame_dt=300.0)
+    assert not p.decide(**kw, key=1)
+    p.record(600.0, 1, 256, 0.05)
+    kw["t"] = 600.0
+    assert p.decide(**kw, key=1) and p.key == 1
+    assert not p.decide(**kw, key=1)
+    assert p.decide(**kw, key=2)
+    q = Planner()  # the same frames, a compile of 16 s: the 15.5 s after the filling do not pay for it
+    q.record(300.0, 1, 256, 16.05)
+    q.record(600.0, 1, 256, 0.05)
+    assert not q.decide(**kw, key=1)
 
 
 def test_compile_ahead_is_on_with_two_cores_or_as_the_environment_says():
