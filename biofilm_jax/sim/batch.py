@@ -38,7 +38,7 @@ import numpy as np
 from ..errors import ConfigError, SimulationError, Status
 from . import checkpoint
 from .colony import empty_events, run_chunk, run_chunk_nested
-from .compiler import CHUNK_COMPILER_OPTIONS
+from .compiler import CHUNK_JIT_KWARGS
 from .neighbors import NeighborGrid
 from .run import JAXMD_SKIN, Run, initial_carry, run_dtype
 
@@ -102,7 +102,7 @@ def default_vector_width(per_device: int) -> int:
     return 1 if jax.default_backend() == "cpu" else per_device
 
 
-@partial(jax.jit, static_argnames=("n_steps", "opts", "contact_size", "width"), compiler_options=CHUNK_COMPILER_OPTIONS)
+@partial(jax.jit, static_argnames=("n_steps", "opts", "contact_size", "width"), **CHUNK_JIT_KWARGS)
 def run_chunk_batch(carry, nbrs, origin, park, skin, params, dt, keys, n_steps: int, opts, contact_size: int,
                     width: int = 1):
     """`colony.run_chunk` for every member of a batch, in one program.

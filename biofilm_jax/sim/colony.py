@@ -48,7 +48,7 @@ from ..errors import Status
 from ..physics.energy import all_pairs
 from ..physics.growth import alpha_for_ids, daughter_positions, grow_length, normal_by_id
 from ..physics.surface import touches_surface
-from .compiler import CHUNK_COMPILER_OPTIONS
+from .compiler import CHUNK_JIT_KWARGS
 from .contacts import DensePairs, ListedPairs, PrunedPairs, empty_contacts
 from .loops import any_member, repeated
 from .ranks import kept_indices
@@ -390,7 +390,7 @@ def chunk_steps(carry: SimCarry, nbrs, origin, park, skin, params, dt, key, n_st
 _CHUNK_STATIC = ("n_steps", "opts", "contact_size")
 #: `chunk_steps` jitted with the chunk's XLA options (`compiler.CHUNK_COMPILER_OPTIONS`):
 #: what a run calls.
-run_chunk = jax.jit(chunk_steps, static_argnames=_CHUNK_STATIC, compiler_options=CHUNK_COMPILER_OPTIONS)
+run_chunk = jax.jit(chunk_steps, static_argnames=_CHUNK_STATIC, **CHUNK_JIT_KWARGS)
 #: The same, for a call inside another jit (`batch.run_chunk_batch`, which carries the
 #: options itself: JAX takes them on the top-level jit only).
 run_chunk_nested = jax.jit(chunk_steps, static_argnames=_CHUNK_STATIC)

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import jaxlib.version
 
-__all__ = ["CHUNK_COMPILER_OPTIONS", "KNOWN", "chunk_compiler_options"]
+__all__ = ["CHUNK_COMPILER_OPTIONS", "CHUNK_JIT_KWARGS", "KNOWN", "chunk_compiler_options"]
 
 #: jaxlib versions [from, to) on which the option is known and was checked.
 KNOWN = ((0, 10, 2), (0, 11, 0))
@@ -32,3 +32,6 @@ def chunk_compiler_options(version=None) -> dict:
 
 #: The options of the installed jaxlib (empty where the option is not known).
 CHUNK_COMPILER_OPTIONS = chunk_compiler_options()
+#: What the chunk's ``jax.jit`` takes: ``compiler_options`` only where there are options, so
+#: that a JAX older than that argument still runs (with XLA's defaults).
+CHUNK_JIT_KWARGS = {"compiler_options": CHUNK_COMPILER_OPTIONS} if CHUNK_COMPILER_OPTIONS else {}

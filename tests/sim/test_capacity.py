@@ -179,10 +179,11 @@ def test_the_chunk_options_go_to_the_jaxlib_versions_they_were_checked_on():
     nothing for others (XLA rejects an option it does not know), and `colony.run_chunk`
     compiles with the installed version's."""
     from biofilm_jax.sim.colony import run_chunk
-    from biofilm_jax.sim.compiler import CHUNK_COMPILER_OPTIONS, chunk_compiler_options
+    from biofilm_jax.sim.compiler import CHUNK_COMPILER_OPTIONS, CHUNK_JIT_KWARGS, chunk_compiler_options
 
     opt = {"xla_cpu_experimental_ynn_fusion_type": ""}
     assert chunk_compiler_options((0, 10, 2)) == opt == chunk_compiler_options((0, 10, 9))
     assert chunk_compiler_options((0, 10, 1)) == {} == chunk_compiler_options((0, 11, 0))
     assert chunk_compiler_options() == CHUNK_COMPILER_OPTIONS
     assert dict(run_chunk._jit_info.compiler_options_kvs) == CHUNK_COMPILER_OPTIONS  # (jax's jit internals)
+    assert CHUNK_JIT_KWARGS == ({"compiler_options": CHUNK_COMPILER_OPTIONS} if CHUNK_COMPILER_OPTIONS else {})
