@@ -1,7 +1,9 @@
 """The XLA options the chunk programs compile with (`colony.run_chunk`,
 `batch.run_chunk_batch`, through ``jax.jit(..., compiler_options=...)``).
 
-``xla_cpu_experimental_ynn_fusion_type=-reduce``: XLA:CPU (jaxlib 0.10.2) hands a
+``xla_cpu_experimental_ynn_fusion_type`` = "" (no YNN fusion; as ``XLA_FLAGS`` the
+measured form was ``=-reduce``, which leaves none in these programs, and the
+``compiler_options`` form takes no "-"): XLA:CPU (jaxlib 0.10.2) hands a
 reduction of ≥ 1,536 rows to YNNPACK, which sums in another order than XLA's own loops
 (an (N, 3) sum: ((a₀ + a₂) + a₁) against ((a₀ + a₁) + a₂) below), so without it the
 capacity of a run's arrays — not part of the model — set its round-off from 1,536 slots

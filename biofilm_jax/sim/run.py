@@ -38,8 +38,7 @@ from ..errors import NonFiniteStateError, RunFileError, Status, StepTooLargeErro
 from ..physics.growth import alpha_for_ids
 from ..physics.surface import is_vertical, touches_surface
 from . import checkpoint
-from . import ahead as ahead_rule
-from .ahead import CompileAhead, signature
+from .ahead import CompileAhead, Planner, enabled, signature
 from .capacity import grown_capacity
 from .colony import MAX_MOVE, StepOptions, empty_events, new_carry, run_chunk
 from .hostmem import release_free_memory
@@ -150,8 +149,8 @@ class Run:
         self.nbrs = self.origin = self.park = None  # the jax-md list and its layout (device)
         # the next capacity's chunk compiled in the background (`compile_ahead`): on where
         # there are ≥ 2 cores, or as BIOFILM_JAX_COMPILE_AHEAD=0/1 says (`ahead.enabled`)
-        self.ahead = CompileAhead() if ahead_rule.enabled() else None
-        self.planner = ahead_rule.Planner()  # frames' cells and walls: when to compile ahead (`frame_done`)
+        self.ahead = CompileAhead() if enabled() else None
+        self.planner = Planner()  # frames' cells and walls: when to compile ahead (`frame_done`)
         self.euler_dt_max = None    # explicit Euler's stability bound 2/λ (s), computed when first needed (`check`)
         self._programs = set()      # signatures of the chunk programs called so far (`_called`)
         self.n_prunes = 0           # re-prunes of the contact list in the last chunk (`advance`)

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from biofilm_jax.config import load_config
+from biofilm_jax.sim import ahead as ahead_module
 from biofilm_jax.sim import run as run_module
 from biofilm_jax.sim.ahead import CompileAhead, Planner, enabled, net_growth_rate, signature, worth_compiling_ahead
 
@@ -129,7 +130,7 @@ def _forced_ahead(monkeypatch) -> list:
         runs.append(self)
 
     monkeypatch.setattr(run_module.Run, "__init__", spy)
-    monkeypatch.setattr(run_module.ahead_rule, "worth_compiling_ahead", lambda **kw: True)
+    monkeypatch.setattr(ahead_module, "worth_compiling_ahead", lambda **kw: True)  # (what `Planner.decide` calls)
     monkeypatch.setenv("BIOFILM_JAX_COMPILE_AHEAD", "1")
     return runs
 
