@@ -79,6 +79,46 @@ def capacity_free_check():
             np.testing.assert_array_equal(a[k], b[k], err_msg=k)
 
 
+def full_list_check():
+    """A packed disc of 420 cells (no division in 150 steps, re-prunes as its overlaps
+    relax) in 512 and 2,560 slots: the same live cells, bit for bit, although its 1,174
+    listed contacts fill more than half of the smaller list (2,048 entries) and less
+    than an eighth of the larger (10,240).  Why half: jitted alone, outside the chunk,
+    an elementwise pair term can come out one ulp apart at the last entries of each of
+    XLA:CPU's parallel tasks, which split a 2-thread host's array at half its length
+    (docs/performance.md, "fifteenth session"); the colony's 40 cells above never reach
+    it.  The check can fail: under the suite's loop emitters on 2 threads, n came out one
+    ulp apart in 4 of 419 cells (and passed on one thread, where no array is split)."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from biofilm_jax.config import parse_config
+    from biofilm_jax.sim.colony import new_carry
+    from biofilm_jax.sim.run import Run
+    from biofilm_jax.sim.scenes import packed_colony
+    from biofilm_jax.sim.state import make_state
+
+    cfg = parse_config({"model": {"mode": "quasi3d"}, "run": {"dtype": "float32", "dt_s": 2.0}})
+    p = cfg.params
+    r, n, l = packed_colony(420, p, seed=1)
+    out = []
+    for capacity in (512, 2560):
+        state = make_state(r, n, l, float(p.alpha_mean), capacity=capacity, dtype=jnp.float32)
+        run = Run(cfg, jnp.float32, jax.random.PRNGKey(0))
+        carry = new_carry(state, h=2.0, next_id=len(l))
+        run.regrid(carry)
+        new = run.advance(carry, 150)
+        used = int(np.sum(np.asarray(run.chunk(new, 1)[1].contacts.pairs[0]) < capacity))
+        alive = np.asarray(new.cells.alive)
+        order = np.argsort(np.asarray(new.cells.id)[alive])
+        out.append((used, {k: np.asarray(getattr(new.cells, k))[alive][order] for k in ("id", "r", "n", "l")}))
+    (used, a), (_, b) = out
+    assert used > 0.5 * 4 * 512, used  # more than half of the smaller list is in use
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
 def test_the_capacity_grid_and_list_sizes_are_not_part_of_the_run():
     """A chunk of 300 steps (≥ 10 divisions, a removal, re-prunes) in 128, 1,280 and 2,560
     slots — different grids, boxes and jax-md bins — and with a contact list of 1 entry per
@@ -90,14 +130,19 @@ def test_the_capacity_grid_and_list_sizes_are_not_part_of_the_run():
 
     Under XLA's defaults, what a user's run compiles with, in a process of its own: under
     the suite's loop emitters (conftest.TEST_XLA_FLAGS) an AVX-512 host gave n one ulp
-    apart in 2 of 41 cells after one step between 128 and 1,280 slots."""
+    apart in 2 of 41 cells after one step between 128 and 1,280 slots.  They split each
+    loop between the threads at points set by the array's length, and an entry at the end
+    of a thread's share can come out one ulp apart: on one thread (``taskset -c 0``) the
+    same check passes under them too (fifteenth session).  Then the same for a
+    colony whose contacts fill more than half the smaller list (`full_list_check`)."""
     import os
     import subprocess
     import sys
 
     here = os.path.dirname(os.path.abspath(__file__))
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}  # XLA's defaults
-    script = f"import sys; sys.path.insert(0, {here!r}); import test_capacity; test_capacity.capacity_free_check()"
+    script = (f"import sys; sys.path.insert(0, {here!r}); import test_capacity; "
+              "test_capacity.capacity_free_check(); test_capacity.full_list_check()")
     done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stderr[-3000:]
 
