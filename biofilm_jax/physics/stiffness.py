@@ -249,7 +249,13 @@ def summed_blocks(N: int, dtype, gn_ends, kink_ends=None):
     if kink_ends is None:
         return out
     kic, kjc, ki, kj = kink_ends
-    return out.at[:, 2].add(jnp.zeros((N, 6), dtype).at[kic].add(ki).at[kjc].add(kj))
+    return with_kink(out, jnp.zeros((N, 6), dtype).at[kic].add(ki).at[kjc].add(kj))
+
+
+def with_kink(S, K):
+    """The contact blocks S (N, 3, 6) with the kink sums K (N, 6, packed) added to their
+    n–n block (S_2): the last step of `summed_blocks`."""
+    return S.at[:, 2].add(K)
 
 
 def kink_weights(r, n, l, alive, params, pairs):

@@ -60,3 +60,47 @@ def test_contact_terms_equal_grad_of_contact_energy_and_the_stiffness_sums(dtype
     np.testing.assert_allclose(np.asarray(gr), np.asarray(gr0), rtol=0, atol=tol * float(jnp.max(jnp.abs(gr0))))
     # the failed cell's slot and the dead slot get no contact force
     assert np.all(np.asarray(gr)[[7, 9]] == 0) and np.all(np.asarray(gn)[[7, 9]] == 0)
+
+
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_contact_terms_in_blocks_equal_the_whole_list(dtype):
+    """A long list (`pair_sums.PAIR_BLOCKS_MIN` entries: 8 blocks of `PAIR_BLOCK`) with the
+    cluster's pairs spread over blocks 0, 3 and 5 and padding elsewhere, as a contact list
+    holds them: in blocks (the padding blocks skipped) the forces, the stiffness sums and
+    their derivative along a displacement (``jax.jvp``, the fit's forward mode) equal
+    those of the whole list.  Each cell's terms are summed in the same order, so they
+    agree to round-off (here bit for bit or a few ulp where XLA fuses a loop's last
+    entries otherwise: docs/performance.md, "fifteenth session")."""
+    from biofilm_jax.physics.pair_sums import PAIR_BLOCK, PAIR_BLOCKS_MIN, pair_blocks
+
+    if dtype == jnp.float64 and not jax.config.jax_enable_x64:
+        pytest.skip("float64 needs x64")
+    (r, n, l, alive), p, pairs = cluster(dtype)
+    m, P = r.shape[0], PAIR_BLOCKS_MIN
+    assert pair_blocks(P) == P // PAIR_BLOCK == 8 and pair_blocks(P - 8) == 0 and pair_blocks(5120) == 0
+    long = np.full((2, P), m, np.int32)
+    k = pairs.shape[1] // 3
+    for blk, part in zip((0, 3, 5), (pairs[:, :k], pairs[:, k:2 * k], pairs[:, 2 * k:])):
+        long[:, blk * PAIR_BLOCK: blk * PAIR_BLOCK + part.shape[1]] = part
+    long = jnp.asarray(long)
+    tol = 1e-12 if dtype == jnp.float64 else 2e-6
+    dr = jnp.asarray(np.random.default_rng(2).normal(size=r.shape), dtype)
+
+    def terms(blocks, stiffness=True):
+        def f(r):
+            gr, gn, S = contact_terms(r, n, l, alive, p, long, stiffness=stiffness, blocks=blocks)
+            return (gr, gn) + ((S,) if stiffness else ())
+        return jax.jit(lambda r: jax.jvp(f, (r,), (dr,)))(r)
+
+    # S's tangent holds dφ''/dδ ∝ δ^(-1/2) of barely touching pairs, which magnifies the
+    # ulps of δ: under the suite's loop emitters, float32, 10 of its 252 entries came out
+    # up to 2.25 apart, 6.7e-6 of its largest (334,294); the rest agreed bit for bit
+    tol_dS = 10 * tol
+    for stiffness in (True, False):
+        (v0, t0), (v1, t1) = terms(0, stiffness), terms(None, stiffness)
+        assert len(v1) == (3 if stiffness else 2)
+        tols = [tol] * len(v1) + [tol, tol] + ([tol_dS] if stiffness else [])
+        for a, b, t in zip(v1 + t1, v0 + t0, tols):
+            b = np.asarray(b)
+            assert np.all(np.isfinite(np.asarray(a))) and float(np.max(np.abs(b))) > 0
+            np.testing.assert_allclose(np.asarray(a), b, rtol=0, atol=t * float(np.max(np.abs(b))))

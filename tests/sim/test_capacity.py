@@ -81,7 +81,8 @@ def capacity_free_check():
 
 def full_list_check():
     """A packed disc of 420 cells (no division in 150 steps, re-prunes as its overlaps
-    relax) in 512 and 2,560 slots: the same live cells, bit for bit, although its 1,174
+    relax) in 512 and 2,560 slots, and in 4,096 and 5,120, where the contact terms run in
+    blocks: the same live cells, bit for bit, in each pair, although its 1,174
     listed contacts fill more than half of the smaller list (2,048 entries) and less
     than an eighth of the larger (10,240).  Why half: jitted alone, outside the chunk,
     an elementwise pair term can come out one ulp apart at the last entries of each of
@@ -103,7 +104,7 @@ def full_list_check():
     p = cfg.params
     r, n, l = packed_colony(420, p, seed=1)
     out = []
-    for capacity in (512, 2560):
+    for capacity in (512, 2560, 4096, 5120):
         state = make_state(r, n, l, float(p.alpha_mean), capacity=capacity, dtype=jnp.float32)
         run = Run(cfg, jnp.float32, jax.random.PRNGKey(0))
         carry = new_carry(state, h=2.0, next_id=len(l))
@@ -113,10 +114,14 @@ def full_list_check():
         alive = np.asarray(new.cells.alive)
         order = np.argsort(np.asarray(new.cells.id)[alive])
         out.append((used, {k: np.asarray(getattr(new.cells, k))[alive][order] for k in ("id", "r", "n", "l")}))
-    (used, a), (_, b) = out
+    (used, a), (_, b), (_, c), (_, d) = out
     assert used > 0.5 * 4 * 512, used  # more than half of the smaller list is in use
     for k in a:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+        # from 4,096 slots the contact terms run in blocks (`pair_sums.pair_blocks`): the
+        # same among themselves; against the whole list, round-off apart in general
+        np.testing.assert_array_equal(c[k], d[k], err_msg=k)
+    return a, c
 
 
 def test_the_capacity_grid_and_list_sizes_are_not_part_of_the_run():
