@@ -22,7 +22,8 @@ bit; the tests hold the two to round-off (tests/physics/test_pair_sums.py).
 A long list (a run's contact list from 4,096 slots on, `pair_blocks`) is evaluated in
 blocks of `PAIR_BLOCK` entries, and a block of padding alone is skipped: at 4 entries per
 slot about half of the list is padding.  Each cell's terms are summed in the same order as
-over the whole list.  At 20,000 cells this made a float64 step 22–30 % faster, and a
+over the whole list (an entry's terms may still come out an ulp apart, as XLA compiles a
+block otherwise than the whole list).  At 20,000 cells this made a float64 step 22–30 % faster, and a
 float32 step no faster (docs/performance.md, "fifteenth session").
 """
 
@@ -32,8 +33,8 @@ import jax
 import jax.numpy as jnp
 
 from .energy import closest_cols, gather_prepared, masked_energies_cols, prepared_rows, row_args
-from .stiffness import (gn_entry_weights, gn_moments, kink_entry_weights, kink_order, kink_outer_products, summed_blocks,
-                        with_kink)
+from .stiffness import (gn_entry_weights, gn_moments, kink_entry_weights, kink_order, kink_outer_products,
+                        summed_blocks, with_kink)
 
 __all__ = ["contact_terms", "pair_blocks", "PAIR_BLOCK", "PAIR_BLOCKS_MIN"]
 
@@ -86,7 +87,8 @@ def contact_terms(r, n, l, alive, params, pairs, stiffness: bool = True, kink: b
     In blocks, a block of padding alone is skipped (``lax.cond``): a contact list keeps
     its entries in use first, and at 4 entries per slot about half of a long list is
     padding.  Each cell's sums keep their order — the i-ends summed block after block,
-    then the j-ends — so the blocks change the cost, not the sums.
+    then the j-ends — so the blocks change the cost, and the sums only where XLA compiles
+    an entry's terms otherwise in a block than in the whole list (an ulp; tests).
 
     Returns:
       (∂E_c/∂r, ∂E_c/∂n, S): the gradient of `energy.contact_energy` (N, 3) each, pN and
@@ -112,10 +114,10 @@ def contact_terms(r, n, l, alive, params, pairs, stiffness: bool = True, kink: b
 def _blocked_sums(prep, pairs, params, nb: int, stiffness: bool, kink: bool):
     """`contact_terms`' sums over ``nb`` blocks of the pairs: (ct_i, ct_j) (N, 6) and S
     (N, 3, 6) or None, each cell's terms summed in the order of the whole list
-    (`stiffness.summed_blocks`).  One loop sums the force cotangents at both ends (into two arrays, as the
-    whole list does) and the stiffness terms at the i-ends; the j-ends' stiffness terms
-    leave the loop per block, and a second loop adds them, skipping the same blocks, on
-    top of all the i-ends — the order of `summed_blocks`."""
+    (`stiffness.summed_blocks`).  One loop sums the force cotangents at both ends (into
+    two arrays, as the whole list does) and the stiffness terms at the i-ends; the
+    j-ends' stiffness terms leave the loop per block, and a second loop adds them,
+    skipping the same blocks, on top of all the i-ends — the order of `summed_blocks`."""
     rows = prep[0]
     N, dtype = rows.shape[0], rows.dtype
     B = pairs.shape[1] // nb
