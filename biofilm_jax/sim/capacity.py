@@ -25,7 +25,9 @@ def capacity_at_least(n: float) -> int:
     four compiles per doubling instead of one (a growing run takes every other bucket from
     1,280 on: `grown_capacity`).  The capacity is not part of the run
     (`contacts.canonical_order`, `compiler.CHUNK_COMPILER_OPTIONS`;
-    tests/sim/test_capacity.py).
+    tests/sim/test_capacity.py) among the capacities below 4,096, and among those from
+    4,096 on; across 4,096, where the contact terms start running in blocks
+    (`physics.pair_sums.pair_blocks`), it may change a run at round-off.
     """
     cap = 64
     while cap < n and cap < 1024:
@@ -49,9 +51,9 @@ def grown_capacity(capacity: int, small_factor: int = 4) -> int:
     (`ahead`), and so that a run's capacities depend on nothing but the run: where an
     XLA:CPU version sums in another order at another size (YNNPACK's reductions from
     1,536 rows in jaxlib 0.10.2, which `compiler` turns off where it can), the capacity
-    sets a run's round-off (docs/performance.md, fourteenth session).  (Until the fourteenth session it was the next bucket and at least 1.25 ×
-    the live cells at the start of the chunk that overflowed: up to four compiles per
-    doubling.)
+    sets a run's round-off (docs/performance.md, fourteenth session).  (Until the
+    fourteenth session it was the next bucket and at least 1.25 × the live cells at the
+    start of the chunk that overflowed: up to four compiles per doubling.)
 
     A growth that would land on 1,024 slots goes on to 1,280: a colony that outgrows 256
     (or 512) slots and then passes 1,024 cells would need 1,280 within a quarter of a

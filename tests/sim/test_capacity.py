@@ -121,7 +121,6 @@ def full_list_check():
         # from 4,096 slots the contact terms run in blocks (`pair_sums.pair_blocks`): the
         # same among themselves; against the whole list, round-off apart in general
         np.testing.assert_array_equal(c[k], d[k], err_msg=k)
-    return a, c
 
 
 def test_the_capacity_grid_and_list_sizes_are_not_part_of_the_run():
