@@ -36,6 +36,32 @@ def timed(f, *args, repeats=20):
     return 1e3 * float(np.median(times)), out
 
 
+def relaxed_run(scene: str, dtype_name: str, scheme: str, warmup: int):
+    """(cfg, run, carry, m, capacity): a `Run` of the default config on a scene (an .npz of
+    r, n, l, or the size of a packed disc), at the capacity a run holding its m cells would
+    have, after ``warmup`` untimed steps that relax the scene's initial overlaps (as the
+    ceiling does).  Shared by the measuring tools in this folder."""
+    import jax
+
+    from biofilm_jax.config import parse_config
+    from biofilm_jax.sim import colony
+    from biofilm_jax.sim.capacity import capacity_at_least
+    from biofilm_jax.sim.run import Run, run_dtype
+    from biofilm_jax.sim.scenes import load_scene, packed_colony
+    from biofilm_jax.sim.state import make_state
+
+    dtype = run_dtype(dtype_name)
+    cfg = parse_config({"run": {"dtype": dtype_name, "scheme": scheme}})
+    r, n, l = load_scene(scene) if scene.endswith(".npz") else packed_colony(int(scene), cfg.params)
+    m = len(l)
+    cap = capacity_at_least(1.25 * m)
+    cells = make_state(r, n, l, float(cfg.params.alpha_mean), capacity=cap, dtype=dtype)
+    carry = colony.new_carry(cells, h=cfg.run.dt, next_id=m, event_size=cap)
+    run = Run(cfg, dtype, jax.random.PRNGKey(0))
+    run.regrid(carry)
+    return cfg, run, run.advance(carry, warmup), m, cap
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scene", nargs="?", default="1000")
@@ -53,27 +79,15 @@ def main(argv=None):
     import jax.numpy as jnp
 
     sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
-    from biofilm_jax.config import parse_config
     from biofilm_jax.physics.energy import contact_energy, pair_closest
     from biofilm_jax.physics.mobility import friction_coefficients
     from biofilm_jax.physics.pair_sums import contact_terms
     from biofilm_jax.physics.stiffness import contact_gn_sums, surface_forces_and_hessian
     from biofilm_jax.sim import colony, schemes
-    from biofilm_jax.sim.capacity import capacity_at_least
-    from biofilm_jax.sim.run import Run, run_dtype
-    from biofilm_jax.sim.scenes import load_scene, packed_colony
-    from biofilm_jax.sim.state import make_state
+    from biofilm_jax.sim.run import run_dtype
 
     dtype = run_dtype(args.dtype)
-    cfg = parse_config({"run": {"dtype": args.dtype, "scheme": args.scheme}})
-    r, n, l = load_scene(args.scene) if args.scene.endswith(".npz") else packed_colony(int(args.scene), cfg.params)
-    m = len(l)
-    cap = capacity_at_least(1.25 * m)
-    cells = make_state(r, n, l, float(cfg.params.alpha_mean), capacity=cap, dtype=dtype)
-    carry = colony.new_carry(cells, h=cfg.run.dt, next_id=m, event_size=cap)
-    run = Run(cfg, dtype, jax.random.PRNGKey(0))
-    run.regrid(carry)
-    carry = run.advance(carry, args.warmup)  # relax the scene's initial overlaps first (as the ceiling does)
+    cfg, run, carry, m, cap = relaxed_run(args.scene, args.dtype, args.scheme, args.warmup)
     cells = carry.cells
     p, dt = run.params, jnp.asarray(cfg.run.dt, dtype)
     new, ps = run.chunk(carry, 1)
