@@ -36,11 +36,12 @@ def timed(f, *args, repeats=20):
     return 1e3 * float(np.median(times)), out
 
 
-def relaxed_run(scene: str, dtype_name: str, scheme: str, warmup: int):
+def relaxed_run(scene: str, dtype_name: str, scheme: str, warmup: int, dt_s: float | None = None):
     """(cfg, run, carry, m, capacity): a `Run` of the default config on a scene (an .npz of
     r, n, l, or the size of a packed disc), at the capacity a run holding its m cells would
     have, after ``warmup`` untimed steps that relax the scene's initial overlaps (as the
-    ceiling does).  Shared by the measuring tools in this folder."""
+    ceiling does); ``dt_s``: the step (s), default the config's (2 s; explicit Euler needs
+    ≤ 0.5 s on a packed scene).  Shared by the measuring tools in this folder."""
     import jax
 
     from biofilm_jax.config import parse_config
@@ -51,7 +52,7 @@ def relaxed_run(scene: str, dtype_name: str, scheme: str, warmup: int):
     from biofilm_jax.sim.state import make_state
 
     dtype = run_dtype(dtype_name)
-    cfg = parse_config({"run": {"dtype": dtype_name, "scheme": scheme}})
+    cfg = parse_config({"run": {"dtype": dtype_name, "scheme": scheme, **({"dt_s": dt_s} if dt_s else {})}})
     r, n, l = load_scene(scene) if scene.endswith(".npz") else packed_colony(int(scene), cfg.params)
     m = len(l)
     cap = capacity_at_least(1.25 * m)
@@ -67,6 +68,7 @@ def main(argv=None):
     ap.add_argument("scene", nargs="?", default="1000")
     ap.add_argument("--dtype", default="float32", choices=["float32", "float64"])
     ap.add_argument("--scheme", default="semi_implicit")
+    ap.add_argument("--dt-s", type=float, help="step (s); default the config's 2 s (Euler needs <= 0.5 s)")
     ap.add_argument("--repeats", type=int, default=20)
     ap.add_argument("--warmup", type=int, default=100, help="untimed steps first, to relax the cells")
     ap.add_argument("--clock", default="wall", choices=sorted(CLOCKS),
@@ -87,7 +89,7 @@ def main(argv=None):
     from biofilm_jax.sim.run import run_dtype
 
     dtype = run_dtype(args.dtype)
-    cfg, run, carry, m, cap = relaxed_run(args.scene, args.dtype, args.scheme, args.warmup)
+    cfg, run, carry, m, cap = relaxed_run(args.scene, args.dtype, args.scheme, args.warmup, args.dt_s)
     cells = carry.cells
     p, dt = run.params, jnp.asarray(cfg.run.dt, dtype)
     new, ps = run.chunk(carry, 1)

@@ -35,8 +35,9 @@ def test_kernels_are_attributed_to_the_package_frame_that_made_them(tmp_path, mo
     monkeypatch.syspath_prepend(str(tmp_path))
     mod = importlib.import_module("fakepkg.mod")
     text = jax.jit(mod.f).lower(jnp.ones(64)).compile().as_text()
-    kernels, frames = hlo_frames(text)
-    assert kernels and frames
+    instructions, frames = hlo_frames(text)
+    assert frames and any(op == "exponential" for op, _ in instructions.values())
+    kernels = {name: fid for name, (op, fid) in instructions.items() if fid is not None}
     lines = {source_of(fid, frames, "line", package="fakepkg") for fid in kernels.values()}
     # line 4: the call of the outside helper (its cos and multiply); line 5: exp and sum
     assert lines <= {"mod.py:4", "mod.py:5"} and "mod.py:4" in lines and "mod.py:5" in lines
