@@ -33,6 +33,7 @@ import gzip
 import json
 import os
 import re
+import shutil
 import sys
 import tempfile
 import time
@@ -46,8 +47,9 @@ CONTAINERS = ("while", "conditional", "call")
 def hlo_frames(text: str):
     """(instructions, frames) from an optimized HLO module's text: instruction name →
     (opcode, stack frame id or None), and frame id → (file, function, line, parent id) from
-    its FileNames … StackFrames tables (ids from 1; a frame's printed parent_frame_id is the
-    parent's id + 1, so 0 for a root frame is printed as 1 … and the walk stops at id 0)."""
+    its FileNames … StackFrames tables.  Frame ids start at 1; a frame's printed
+    parent_frame_id is its parent's id + 1, so a root frame's is 1 (parent 0: none), as
+    `tests/sim/test_trace_chunk.py` checks on a compiled call chain."""
     tables = {k: {} for k in ("FileNames", "FunctionNames", "FileLocations", "StackFrames")}
     table = None
     instructions = {}
@@ -119,7 +121,16 @@ def main(argv=None):
     ap.add_argument("--top", type=int, default=30)
     args = ap.parse_args(argv)
 
+    if "jax" in sys.modules:
+        sys.exit("trace_chunk: run it as a script (it sets XLA_FLAGS before JAX is imported)")
     work = tempfile.mkdtemp(prefix="trace_chunk_")
+    try:
+        _trace(args, work)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)  # the HLO dumps: thousands of files
+
+
+def _trace(args, work: str):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" --xla_dump_to={work}/hlo").strip()
     import jax
 
