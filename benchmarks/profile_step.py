@@ -1,6 +1,6 @@
 """Where the colony step's time goes: each piece of one step jitted alone, on one scene.
 
-    python benchmarks/profile_step.py [SCENE.npz | N] [--dtype float32] [--repeats 20]
+    python benchmarks/profile_step.py [SCENE.npz | N] [--dtype float32] [--scheme S] [--dt-s DT] [--repeats 20]
 
 SCENE.npz: arrays r, n, l (μm), e.g. from ../shared/perf/make_scene.py; N: a packed disc
 of about N cells (`scenes.packed_colony`).  Prints the median ms of each piece (compile

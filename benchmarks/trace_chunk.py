@@ -134,6 +134,9 @@ def _trace(args, work: str):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" --xla_dump_to={work}/hlo").strip()
     import jax
 
+    # a program loaded from a persistent compilation cache is not compiled, so not dumped
+    jax.config.update("jax_enable_compilation_cache", False)
+
     sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
     from profile_step import relaxed_run
 
@@ -158,6 +161,8 @@ def _trace(args, work: str):
     # the chunk's module: of the chunk programs compiled, the one that names the most events
     names = collections.Counter(e["name"] for e in events)
     parsed = [hlo_frames(open(f).read()) for f in glob.glob(f"{work}/hlo/*jit_chunk_steps.cpu_after_optimizations.txt")]
+    if not parsed:
+        sys.exit("trace_chunk: no chunk program was compiled in this process, so none was dumped")
     instructions, frames = max(parsed, key=lambda p: sum(v for k, v in names.items() if k in p[0]))
     # a kernel: an event named after one of its instructions that is not a loop, conditional or
     # call (those contain the kernels of their bodies); the runtime's own events are left out
@@ -175,6 +180,8 @@ def _trace(args, work: str):
         total[label] += e["dur"]
         calls[label] += 1
     n_steps, n_events = args.steps, len(events)
+    if not n_events:
+        sys.exit("trace_chunk: the profile holds no kernel of the chunk's program")
     traced = sum(total.values()) / n_steps
     c = max((traced - wall_us) / (n_events / n_steps), 0.0)
     print(f"{m} cells, capacity {cap}, {args.dtype}, {args.scheme}, dt {float(cfg.run.dt):g} s, {args.steps}-step chunk: "
